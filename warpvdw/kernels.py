@@ -1,0 +1,58 @@
+"""Smoothing kernels as Warp functions, generated per dimension and precision.
+
+The Lucy kernel (the paper's and Nugent and Posch's) with support radius h:
+
+    W(r, h) = C_d / h^d (1 + 3q)(1 - q)^3,  q = r/h < 1,   C_2 = 5/pi,  C_3 = 105/(16 pi)
+    F(r, h) = -(1/r) dW/dr = 12 C_d (1 - q)^2 / h^(d+2),  so grad_i W_ij = -F r_ij.
+
+F is finite at r = 0, so no pair term divides by r.
+"""
+
+
+import functools
+import math
+
+import warp as wp
+
+
+def lucy_normalisation(dim: int) -> float:
+    """C_d of the Lucy kernel in ``dim`` dimensions."""
+    if dim == 2:
+        return 5.0 / math.pi
+    if dim == 3:
+        return 105.0 / (16.0 * math.pi)
+    raise ValueError(f"dim: got {dim!r}; allowed: 2 or 3")
+
+
+@functools.lru_cache(maxsize=None)
+def lucy(dim: int, scalar):
+    """Return ``(W, F)`` Warp functions ``(r, h) -> scalar`` for the Lucy kernel."""
+    c_w = scalar(lucy_normalisation(dim))
+    c_f = scalar(12.0 * lucy_normalisation(dim))
+    one = scalar(1.0)
+    three = scalar(3.0)
+    zero = scalar(0.0)
+
+    @wp.func
+    def kernel_w(r: scalar, h: scalar) -> scalar:
+        q = r / h
+        if q >= one:
+            return zero
+        s = one - q
+        hd = h
+        for _ in range(wp.static(dim - 1)):
+            hd = hd * h
+        return c_w / hd * (one + three * q) * s * s * s
+
+    @wp.func
+    def kernel_f(r: scalar, h: scalar) -> scalar:
+        q = r / h
+        if q >= one:
+            return zero
+        s = one - q
+        hd = h * h
+        for _ in range(wp.static(dim)):
+            hd = hd * h
+        return c_f / hd * s * s
+
+    return kernel_w, kernel_f

@@ -1,0 +1,159 @@
+"""Physical coefficients of a batch (`Physics`) and the effect set compiled into its kernels.
+
+All quantities are in the reduced units of the paper (a = 2, b = 0.5, k_b = 1, m = 1 unless
+set): lengths in the units of b^(1/d), time in the matching unit, densities are mass densities.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Physics:
+    """Coefficients shared by every replica of a batch.
+
+    Attributes:
+        dim: spatial dimension, 2 (default) or 3.
+        a, b, kb: van der Waals attraction, excluded volume (per unit mass) and Boltzmann constant.
+        h: support radius of the repulsive kernel (Lucy, W = 0 for r >= h).
+        H: support radius of the cohesive kernel (typically 2h).
+        eta, eta_v: shear and bulk viscosity.
+        conductivity: Fourier heat conductivity lambda.
+        alpha, beta: Monaghan artificial viscosity coefficients.
+        core_strength, core_radius: anti-clumping pair potential c (1 - r^2/sigma^2)^4, r < sigma.
+        adaptive_h: ADKE adaptive smoothing length (Sigalotti et al. 2006).
+        adke_k, adke_eps: ADKE scale factor k and sensitivity eps.
+        h_min_factor, h_max_factor: ADKE bounds on h_i / h.
+        thermostat_tau: relaxation time of the scaling thermostat; 0 rescales fully every step.
+        speed_limit: a particle faster than this marks its replica unstable.
+    """
+
+    dim: int = 2
+    a: float = 2.0
+    b: float = 0.5
+    kb: float = 1.0
+    h: float = 2.5
+    H: float = 5.0
+    eta: float = 0.0
+    eta_v: float = 0.0
+    conductivity: float = 0.0
+    alpha: float = 0.0
+    beta: float = 0.0
+    core_strength: float = 0.0
+    core_radius: float = 0.0
+    adaptive_h: bool = False
+    adke_k: float = 1.0
+    adke_eps: float = 0.5
+    h_min_factor: float = 0.5
+    h_max_factor: float = 2.0
+    thermostat_tau: float = 0.0
+    speed_limit: float = 1.0e3
+
+    def __post_init__(self) -> None:
+        errors = []
+
+        def need(ok: bool, name: str, allowed: str) -> None:
+            if not ok:
+                errors.append(f"{name}: got {getattr(self, name)!r}; allowed: {allowed}")
+
+        need(self.dim in (2, 3), "dim", "2 or 3")
+        for name in ("a", "b", "kb", "h", "H", "speed_limit"):
+            v = getattr(self, name)
+            need(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, "a finite number > 0")
+        for name in ("eta", "eta_v", "conductivity", "alpha", "beta", "core_strength", "core_radius",
+                     "thermostat_tau"):
+            v = getattr(self, name)
+            need(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, "a finite number >= 0")
+        if not errors:
+            need(self.core_strength == 0 or 0 < self.core_radius <= self.h, "core_radius",
+                 f"0 < core_radius <= h = {self.h} when core_strength > 0")
+        if self.adaptive_h:
+            need(self.adke_k > 0, "adke_k", "> 0")
+            need(0 <= self.adke_eps <= 1, "adke_eps", "0 <= adke_eps <= 1")
+            need(0 < self.h_min_factor <= 1, "h_min_factor", "0 < h_min_factor <= 1")
+            need(self.h_max_factor >= 1, "h_max_factor", ">= 1")
+        if errors:
+            raise ValueError("invalid physics parameters:\n  " + "\n  ".join(errors))
+
+    def replace(self, **changes) -> "Physics":
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def kernel_normalisation(self) -> float:
+        """C_d of the Lucy kernel, W(0, h) = C_d / h^d."""
+        return 5.0 / math.pi if self.dim == 2 else 105.0 / (16.0 * math.pi)
+
+    def density_floor(self, mass: float = 1.0) -> float:
+        """Lowest density a particle can have with fixed h: its own weight m W(0, h)."""
+        h = self.h * (self.h_max_factor if self.adaptive_h else 1.0)
+        return mass * self.kernel_normalisation / h**self.dim
+
+    def max_support(self, effects: "Effects") -> float:
+        """Largest pair distance any active term looks at (sets the hash-grid cell width)."""
+        scale = self.h_max_factor if effects.adaptive_h else 1.0
+        r = self.h * scale
+        if effects.cohesion:
+            r = max(r, self.H * scale)
+        if effects.anti_clumping:
+            r = max(r, self.core_radius)
+        return r
+
+
+@dataclass(frozen=True)
+class Effects:
+    """Which physical terms are compiled into the kernels. A term that is off is absent from
+    the generated code, not multiplied by zero."""
+
+    cohesion: bool = True
+    capillary: bool = False
+    viscosity: bool = False
+    artificial_viscosity: bool = False
+    conduction: bool = False
+    thermostat: bool = True
+    anti_clumping: bool = False
+    adaptive_h: bool = False
+
+    def __post_init__(self) -> None:
+        if self.capillary and not self.cohesion:
+            raise ValueError("effects: capillary requires cohesion (the capillary tensor is built "
+                             "from the cohesive density rhobar with the long kernel H)")
+
+    @classmethod
+    def from_physics(cls, physics: Physics, gradient_coefficient=(0.0,), thermostat: bool = True,
+                     **overrides: bool) -> "Effects":
+        """Default effect set: a term is on when its coefficient is nonzero. ``overrides`` (e.g.
+        ``viscosity=False``) switch terms explicitly; unknown names raise TypeError."""
+        M = np.asarray(gradient_coefficient, dtype=float)
+        on = dict(
+            cohesion=True,
+            capillary=bool(np.any(M != 0)),
+            viscosity=physics.eta != 0 or physics.eta_v != 0,
+            artificial_viscosity=physics.alpha != 0 or physics.beta != 0,
+            conduction=physics.conductivity != 0,
+            thermostat=thermostat,
+            anti_clumping=physics.core_strength != 0,
+            adaptive_h=physics.adaptive_h,
+        )
+        unknown = set(overrides) - set(on)
+        if unknown:
+            raise TypeError(f"unknown effect(s) {sorted(unknown)}; known: {sorted(on)}")
+        on.update({k: bool(v) for k, v in overrides.items()})
+        return cls(**on)
+
+    def as_dict(self) -> dict[str, bool]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @property
+    def tensor_stress(self) -> bool:
+        """Whether the pressure tensors are anisotropic (need the gradient pass)."""
+        return self.capillary or self.viscosity
+
+    def label(self) -> str:
+        """Short name, e.g. ``cohesion+capillary+thermostat``."""
+        on = [k for k, v in self.as_dict().items() if v]
+        return "+".join(on) if on else "none"
