@@ -104,3 +104,65 @@ class NeighbourGrid:
     @property
     def id(self):
         return self.grid.id
+
+
+@functools.lru_cache(maxsize=None)
+def _pair_kernels(dim: int, scalar, grouped: bool):
+    vec = wp.types.vector(dim, scalar)
+
+    @wp.func
+    def min_image(d: vec, box: vec) -> vec:
+        for a in range(wp.static(dim)):
+            d[a] = d[a] - box[a] * wp.round(d[a] / box[a])
+        return d
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def pairs(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float, x: wp.array(dtype=vec),
+              replica: wp.array(dtype=wp.int32), box: vec, radius: scalar, count_only: int,
+              offsets: wp.array(dtype=wp.int32), counts: wp.array(dtype=wp.int32),
+              neighbours: wp.array(dtype=wp.int32)):
+        i = wp.tid()
+        r = replica[i]
+        if wp.static(grouped):
+            query = wp.hash_grid_query(grid, points[i], qr, r)
+        else:
+            query = wp.hash_grid_query(grid, points[i], qr)
+        c = int(0)
+        for j in query:
+            if j != i:
+                d = min_image(x[i] - x[j], box)
+                if wp.dot(d, d) < radius * radius:
+                    if count_only == 0:
+                        neighbours[offsets[i] + c] = j
+                    c += 1
+        counts[i] = c
+
+    return pairs
+
+
+def find_pairs(grid: NeighbourGrid, x: wp.array, replica: wp.array, box, radius: float) -> np.ndarray:
+    """All ordered pairs (i, j), i != j, of the same replica closer than ``radius`` (minimum
+    image), found through the hash grid; returns a (P, 2) int array sorted by (i, j). For tests,
+    diagnostics and neighbour-count statistics."""
+    if radius > grid.max_radius:
+        raise ValueError(f"radius {radius} exceeds the grid's max_radius {grid.max_radius}")
+    n = x.shape[0]
+    scalar = x.dtype._wp_scalar_type_
+    kernel = _pair_kernels(grid.dim, scalar, grid.mode == "groups")
+    grid.build(x, replica)
+    box_vec = wp.types.vector(grid.dim, scalar)(*np.asarray(box, dtype=float))
+    counts = wp.zeros(n, dtype=wp.int32, device=grid.device)
+    offsets = wp.zeros(n, dtype=wp.int32, device=grid.device)
+    dummy = wp.zeros(1, dtype=wp.int32, device=grid.device)
+    qr = grid.query_radius(radius)
+    args = [grid.id, grid.points, qr, x, replica, box_vec, scalar(radius)]
+    wp.launch(kernel, dim=n, inputs=[*args, 1, offsets, counts, dummy], device=grid.device)
+    c = counts.numpy()
+    off = np.concatenate([[0], np.cumsum(c)[:-1]]).astype(np.int32)
+    offsets.assign(off)
+    neighbours = wp.zeros(max(1, int(c.sum())), dtype=wp.int32, device=grid.device)
+    wp.launch(kernel, dim=n, inputs=[*args, 0, offsets, counts, neighbours], device=grid.device)
+    j = neighbours.numpy()[: int(c.sum())]
+    i = np.repeat(np.arange(n), c)
+    out = np.stack([i, j], axis=1)
+    return out[np.lexsort((out[:, 1], out[:, 0]))]

@@ -1,0 +1,31 @@
+"""Shared helpers for the test suite (Warp's CPU device, small systems)."""
+
+import numpy as np
+import pytest
+
+import warpvdw  # noqa: F401  (sets Warp quiet)
+
+
+@pytest.fixture(scope="session")
+def device():
+    return "cpu"
+
+
+def random_configuration(rng, n_replicas, n, box, speed=0.3, u_range=(0.2, 1.0)):
+    """Random positions (R, N, d) uniformly in the box, Gaussian velocities and random u."""
+    box = np.asarray(box, dtype=float)
+    x = rng.random((n_replicas, n, box.size)) * box
+    v = rng.normal(0.0, speed, (n_replicas, n, box.size))
+    u = rng.uniform(*u_range, (n_replicas, n))
+    return x, v, u
+
+
+def lattice_configuration(rng, n_replicas, n_side, box, jitter=0.2):
+    """Jittered square (or cubic) lattice of n_side^d particles per replica; (R, N, d)."""
+    box = np.asarray(box, dtype=float)
+    d = box.size
+    axes = [(np.arange(n_side) + 0.5) / n_side * box[a] for a in range(d)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, d)
+    spacing = box / n_side
+    x = grid[None] + rng.uniform(-jitter, jitter, (n_replicas, grid.shape[0], d)) * spacing
+    return x

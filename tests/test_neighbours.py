@@ -1,0 +1,81 @@
+"""The hash-grid neighbour search finds exactly the minimum-image pairs of a brute-force search."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+from warpvdw.neighbours import NeighbourGrid, find_pairs
+
+
+def brute_force_pairs(x, box, radius):
+    """(P, 2) ordered pairs of one flat (n, d) replica set, per replica block handled by caller."""
+    d = x[:, None, :] - x[None, :, :]
+    d -= box * np.round(d / box)
+    r2 = np.sum(d * d, axis=-1)
+    np.fill_diagonal(r2, np.inf)
+    i, j = np.nonzero(r2 < radius * radius)
+    return np.stack([i, j], axis=1)
+
+
+def all_brute_force(x, box, radius):
+    R, N, _ = x.shape
+    pairs = [brute_force_pairs(x[r], box, radius) + r * N for r in range(R)]
+    out = np.concatenate(pairs)
+    return out[np.lexsort((out[:, 1], out[:, 0]))]
+
+
+def grid_pairs(x, box, radius, mode, max_radius=None, precision=wp.float64):
+    R, N, d = x.shape
+    vec = wp.types.vector(d, precision)
+    xs = wp.array(x.reshape(-1, d), dtype=vec, device="cpu")
+    rep = wp.array(np.repeat(np.arange(R, dtype=np.int32), N), dtype=wp.int32, device="cpu")
+    grid = NeighbourGrid(R, box, max_radius or radius, R * N, d, precision, mode=mode, device="cpu")
+    return find_pairs(grid, xs, rep, box, radius)
+
+
+@pytest.mark.parametrize("mode", ["groups", "zplanes"])
+@pytest.mark.parametrize("box", [(12.0, 12.0), (23.0, 7.3), (10.0, 10.5)])
+def test_pairs_match_brute_force_2d(mode, box):
+    rng = np.random.default_rng(1)
+    box = np.array(box)
+    x = rng.random((3, 150, 2)) * box
+    radius = 3.2
+    expected = all_brute_force(x, box, radius)
+    found = grid_pairs(x, box, radius, mode)
+    assert len(expected) > 500
+    np.testing.assert_array_equal(found, expected)
+
+
+def test_edges_corners_and_shared_coordinates():
+    """Particles sitting on faces and corners, and replicas with identical coordinates."""
+    rng = np.random.default_rng(2)
+    box = np.array([9.0, 9.0])
+    special = np.array([[0.0, 0.0], [8.999, 8.999], [0.0, 8.999], [8.999, 0.0], [0.001, 4.5],
+                        [8.99, 4.5], [4.5, 0.0], [4.5, 8.999999], [9.0 - 1e-12, 9.0 - 1e-12]])
+    one = np.concatenate([special, rng.random((60, 2)) * box])
+    x = np.stack([one, one, one])  # three replicas sharing every coordinate
+    radius = 3.0
+    for mode in ("groups", "zplanes"):
+        found = grid_pairs(x, box, radius, mode)
+        np.testing.assert_array_equal(found, all_brute_force(x, box, radius))
+    # the corner particles are neighbours of each other across the periodic faces
+    found = set(map(tuple, grid_pairs(x, box, radius, "groups")))
+    assert (0, 1) in found and (2, 3) in found and (0, 8) in found
+    # and never of the copy in another replica
+    n = one.shape[0]
+    assert not any((i // n) != (j // n) for i, j in found)
+
+
+def test_pairs_3d_groups_and_smaller_query_radius():
+    rng = np.random.default_rng(3)
+    box = np.array([8.0, 9.5, 11.0])
+    x = rng.random((2, 120, 3)) * box
+    found = grid_pairs(x, box, 2.1, "groups", max_radius=3.9)
+    np.testing.assert_array_equal(found, all_brute_force(x, box, 2.1))
+
+
+def test_box_too_small_is_rejected():
+    with pytest.raises(ValueError, match="box"):
+        NeighbourGrid(1, [9.0, 20.0], 5.0, 10, 2, wp.float32, device="cpu")
+    with pytest.raises(ValueError, match="zplanes"):
+        NeighbourGrid(1, [20.0, 20.0, 20.0], 5.0, 10, 3, wp.float32, mode="zplanes", device="cpu")
