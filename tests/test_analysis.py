@@ -1,0 +1,446 @@
+"""Tests of warpvdw.analysis / warpvdw.figures on synthetic sweeps with known answers."""
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+dask = pytest.importorskip("dask")
+pytest.importorskip("warpvdw.eos")
+
+from warpvdw import analysis as A  # noqa: E402
+from warpvdw import figures as F  # noqa: E402
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TC_EXACT = 32.0 / 27.0
+RHOC_EXACT = 2.0 / 3.0
+
+
+# ----------------------------------------------------------------------------------------
+# synthetic sweep builder (the sweep schema, with known answers)
+# ----------------------------------------------------------------------------------------
+
+def _gauss_mix(centres, peaks, sigma, weights):
+    h = np.zeros_like(centres)
+    for p, wt in zip(peaks, weights):
+        h += wt * np.exp(-0.5 * ((centres - p) / sigma) ** 2)
+    return h
+
+
+def make_sweep(temperatures=(0.8, 0.9, 1.0, 1.1), Ms=(0.5, 1.0, 2.0, 4.0), n_rep=6, *,
+               law=None, noise=0.004, seed=0, slab=True, width_exponent=0.5,
+               width_amp=(1.5, 2.0, 2.5, 3.0), width_noise=0.02, n_time=40, n_bins=80,
+               unstable=(), pending=()):
+    """Synthetic sweep.
+
+    law=None: per-replica densities = exact binodal + N(0, noise).  law=dict(Tc, rhoc, A, B,
+    beta): densities from the rectilinear diameter + scaling law.  T >= Tc -> not_separated.
+    ``unstable``/``pending``: iterables of (iT, iM, iR) / (iT, iM) index tuples.
+    Returns (ds, truth) where truth holds the noise-free densities and the raw draws.
+    """
+    rng = np.random.default_rng(seed)
+    T = np.asarray(temperatures, float)
+    M = np.asarray(Ms, float)
+    nT, nM = len(T), len(M)
+    shape = (nT, nM, n_rep)
+    if law is None:
+        g, l = A.exact_binodal(T)
+        Tc = TC_EXACT
+    else:
+        Tc = law["Tc"]
+        dT = np.clip(Tc - T, 0, None)
+        d = law["rhoc"] + law["A"] * dT
+        s = law["B"] * dT ** law["beta"]
+        g, l = d - s / 2, d + s / 2
+        g = np.where(T < Tc, g, np.nan)
+        l = np.where(T < Tc, l, np.nan)
+    sep = np.isfinite(g)
+    rl = l[:, None, None] + noise * rng.standard_normal(shape)
+    rg = g[:, None, None] + noise * rng.standard_normal(shape)
+    status = np.where(sep[:, None, None], "ok", "not_separated").astype("<U13")
+    status = np.broadcast_to(status, shape).copy()
+    for idx in unstable:
+        status[idx] = "unstable"
+    for iT, iM in pending:
+        status[iT, iM, :] = "pending"
+    good = status == "ok"
+    rl_ds = np.where(good, rl, np.nan)
+    rg_ds = np.where(good, rg, np.nan)
+
+    # density histograms: two Gaussian peaks at the replica's coexistence densities
+    edges = np.linspace(0.0, 2.0, n_bins + 1)
+    c = 0.5 * (edges[1:] + edges[:-1])
+    width = np.diff(edges)
+    hist = np.empty(shape + (n_bins,))
+    for i in range(nT):
+        for j in range(nM):
+            for k in range(n_rep):
+                if good[i, j, k]:
+                    h = _gauss_mix(c, (rg[i, j, k], rl[i, j, k]), 0.04, (0.4, 0.6))
+                else:  # one broad supercritical peak
+                    h = _gauss_mix(c, (0.6,), 0.15, (1.0,))
+                hist[i, j, k] = h / np.sum(h * width)
+    pend = status == "pending"
+    hist[pend] = np.nan
+
+    coords = {
+        "temperature": ("temperature", T, {"units": "reduced (k_B T / epsilon)",
+                                           "long_name": "thermostat target temperature"}),
+        "M": ("M", M, {"long_name": "gradient coefficient"}),
+        "replica": ("replica", np.arange(n_rep)),
+        "density_bin": ("density_bin", c, {"bounds": "density_bin_bounds",
+                                           "long_name": "particle mass density"}),
+        "time": ("time", np.linspace(0.0, 10.0, n_time)),
+    }
+    dims3 = ("temperature", "M", "replica")
+    dims4 = dims3 + ("time",)
+    data = {
+        "density_bin_bounds": (("density_bin", "nv"), np.stack([edges[:-1], edges[1:]], -1)),
+        "density_histogram": (dims3 + ("density_bin",), hist),
+        "rho_liquid": (dims3, rl_ds),
+        "rho_gas": (dims3, rg_ds),
+        "status": (dims3, status),
+        "density_floor": ((), 0.05, {"long_name": "m W(0, h)", "units": "reduced (m / l^d)"}),
+    }
+    tt = np.broadcast_to(T[:, None, None, None], shape + (n_time,))
+    mt = tt * (1 + 0.01 * rng.standard_normal(shape + (n_time,)))
+    work = np.cumsum(0.01 * rng.standard_normal(shape + (n_time,)), axis=-1)
+    ke = mt.copy()
+    ie = 3.0 + 0.1 * rng.standard_normal(shape + (n_time,))
+    te = 10.0 + work
+    for name, arr in (("mean_temperature", mt), ("kinetic_energy", ke), ("internal_energy", ie),
+                      ("total_energy", te), ("thermostat_work", work)):
+        arr = arr.copy()
+        arr[pend] = np.nan
+        data[name] = (dims4, arr)
+    truth = {"rho_liquid": l, "rho_gas": g, "rl_draw": rl_ds, "rg_draw": rg_ds}
+    if slab:
+        amp = np.asarray(width_amp, float)[:nT]
+        w = amp[:, None, None] * M[None, :, None] ** width_exponent
+        w = w * (1 + width_noise * rng.standard_normal(shape))
+        w = np.where(good, w, np.nan)
+        gam = M[None, :, None] * (rl - rg) ** 2 / (3 * w)
+        gam = np.where(good, gam * (1 + 0.01 * rng.standard_normal(shape)), np.nan)
+        data["interface_width"] = (dims3, w)
+        data["surface_tension"] = (dims3, gam)
+        data["rho_liquid_profile"] = (dims3, rl_ds)
+        data["rho_gas_profile"] = (dims3, rg_ds)
+        truth["w_draw"] = w
+    ds = xr.Dataset(data, coords=coords)
+    ds.attrs = {"warpvdw_version": "0.0.test", "git_commit": "deadbeef", "config_hash": "abc",
+                "warp_version": "none", "device": "cpu", "scene": "slab" if slab else "bulk"}
+    return ds, truth
+
+
+# ----------------------------------------------------------------------------------------
+# coexistence table
+# ----------------------------------------------------------------------------------------
+
+def test_table_means_and_standard_errors():
+    ds, truth = make_sweep(unstable=[(0, 0, 0), (1, 2, 3)])
+    t = A.coexistence_table(ds)
+    assert set(t.dims) == {"temperature", "M"}
+    rl = truth["rl_draw"]
+    n = np.isfinite(rl).sum(-1)
+    mean = np.nanmean(np.where(n[..., None] > 0, rl, 0.0), -1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        se = np.nanstd(rl, -1, ddof=1) / np.sqrt(n)
+    sep = n > 0
+    np.testing.assert_allclose(t.rho_liquid.values[sep], mean[sep], rtol=1e-12)
+    np.testing.assert_allclose(t.rho_liquid_se.values[sep], se[sep], rtol=1e-10)
+    # T = 1.1 < T_c = 1.185: separated at all temperatures here; the means are within
+    # 4 standard errors of the exact binodal the draws were made around
+    z = (t.rho_liquid - t.rho_liquid_exact) / t.rho_liquid_se
+    assert float(abs(z).max()) < 4.5
+    z = (t.rho_gas - t.rho_gas_exact) / t.rho_gas_se
+    assert float(abs(z).max()) < 4.5
+    # the standard error matches the known noise / sqrt(n)
+    np.testing.assert_allclose(float(t.rho_gas_se.median()), 0.004 / np.sqrt(6), rtol=0.4)
+    assert int(t.n_unstable.sum()) == 2
+    assert int(t.n_separated.sel(temperature=0.8, M=0.5)) == 5
+    assert (t.n_replicas == 6).all()
+    assert t.rho_liquid.attrs["units"] and t.rho_liquid.attrs["long_name"]
+    assert t.rho_liquid_rel_error.attrs["units"] == "1"
+    # relative error = (sim - exact)/exact
+    np.testing.assert_allclose(t.rho_gas_rel_error, (t.rho_gas - t.rho_gas_exact) / t.rho_gas_exact)
+    # exact binodal: NaN above T_c, the eos values below
+    assert np.all(np.isfinite(t.rho_liquid_exact.values))
+
+
+def test_table_single_replica_and_above_tc():
+    ds, _ = make_sweep(temperatures=(0.9, 1.25), n_rep=3, unstable=[(0, 1, 0), (0, 1, 1)])
+    t = A.coexistence_table(ds)
+    # n = 1: mean defined, error NaN
+    assert int(t.n_separated.isel(temperature=0, M=1)) == 1
+    assert np.isfinite(t.rho_liquid.isel(temperature=0, M=1))
+    assert np.isnan(t.rho_liquid_se.isel(temperature=0, M=1))
+    # above T_c: not separated, exact NaN
+    assert np.isnan(float(t.rho_liquid_exact.sel(temperature=1.25)))
+    assert int(t.n_not_separated.sel(temperature=1.25).sum()) == 3 * 4
+    assert np.isnan(t.rho_liquid.sel(temperature=1.25)).all()
+
+
+# ----------------------------------------------------------------------------------------
+# critical point
+# ----------------------------------------------------------------------------------------
+
+LAW = dict(Tc=1.05, rhoc=0.62, A=0.35, B=1.4, beta=0.5)
+
+
+def test_critical_point_fit_recovers_known_law():
+    T = np.linspace(0.70, 1.02, 9)
+    ds, _ = make_sweep(temperatures=T, Ms=(1.0, 2.0), n_rep=8, law=LAW, noise=0.003,
+                       slab=False, seed=3)
+    t = A.coexistence_table(ds)
+    fit = A.estimate_critical_point(t, M=1.0)
+    assert fit.success, fit.message
+    assert fit.M == 1.0
+    assert abs(fit.T_c - LAW["Tc"]) < 3 * fit.T_c_err
+    assert abs(fit.rho_c - LAW["rhoc"]) < 3 * fit.rho_c_err
+    assert 0 < fit.T_c_err < 0.02 and 0 < fit.rho_c_err < 0.01
+    # not simply the exact van der Waals value
+    assert fit.T_c_exact == pytest.approx(TC_EXACT)
+    assert abs(fit.T_c - TC_EXACT) > 5 * fit.T_c_err
+    assert fit.beta == 0.5 and not fit.beta_free
+    # pooled over M
+    pooled = A.estimate_critical_point(t)
+    assert pooled.M is None and pooled.n_points == 2 * len(T)
+    assert abs(pooled.T_c - LAW["Tc"]) < 3 * pooled.T_c_err
+    fits = A.critical_point_fits(t)
+    assert [f.M for f in fits] == [1.0, 2.0, None]
+    d = pooled.to_dict()
+    assert d["M"] == "all" and "T_c_err" in d
+
+
+def test_critical_point_free_beta():
+    law = dict(LAW, beta=0.38)
+    T = np.linspace(0.75, 1.03, 10)
+    ds, _ = make_sweep(temperatures=T, Ms=(1.0,), n_rep=10, law=law, noise=0.002,
+                       slab=False, seed=5)
+    t = A.coexistence_table(ds)
+    fit = A.estimate_critical_point(t, fit_beta=True)
+    assert fit.success and fit.beta_free
+    assert abs(fit.beta - 0.38) < 3 * fit.beta_err
+    assert abs(fit.T_c - 1.05) < 3 * fit.T_c_err
+    assert abs(fit.rho_c - 0.62) < 3 * fit.rho_c_err
+
+
+def test_critical_point_too_few_points():
+    ds, _ = make_sweep(temperatures=(0.8, 0.9), Ms=(1.0,), slab=False)
+    fit = A.estimate_critical_point(A.coexistence_table(ds))
+    assert not fit.success and "temperatures" in fit.message
+
+
+# ----------------------------------------------------------------------------------------
+# histograms
+# ----------------------------------------------------------------------------------------
+
+def test_mean_histogram_normalised_and_peaks():
+    ds, truth = make_sweep(temperatures=(0.8, 1.0), Ms=(1.0, 2.0), pending=[(1, 1)])
+    h = A.mean_histogram(ds)
+    hm = h.density_histogram_mean
+    assert hm.dims == ("temperature", "M", "density_bin")
+    norm = (hm * h.density_bin_width).sum("density_bin")
+    np.testing.assert_allclose(norm.values[np.isfinite(hm.values).all(-1)], 1.0, rtol=1e-10)
+    assert np.isnan(hm.isel(temperature=1, M=1)).all()
+    assert int(h.n_histograms.isel(temperature=1, M=1)) == 0
+    pk = A.histogram_peaks(h)
+    bw = float(h.density_bin_width[0])
+    ok = np.isfinite(pk.rho_gas_peak.values)
+    exp_g = np.broadcast_to(truth["rho_gas"][:, None], ok.shape)
+    exp_l = np.broadcast_to(truth["rho_liquid"][:, None], ok.shape)
+    assert np.all(abs(pk.rho_gas_peak.values[ok] - exp_g[ok]) <= bw)
+    assert np.all(abs(pk.rho_liquid_peak.values[ok] - exp_l[ok]) <= bw)
+    assert float(h.density_floor) == 0.05
+
+
+# ----------------------------------------------------------------------------------------
+# interface
+# ----------------------------------------------------------------------------------------
+
+def test_interface_exponent_and_square_gradient():
+    p_true = 0.42
+    ds, truth = make_sweep(temperatures=(0.8, 0.9, 1.0), Ms=(0.5, 1, 2, 4, 8), n_rep=8,
+                           width_exponent=p_true, width_noise=0.02, seed=11)
+    it = A.interface_table(ds)
+    assert it is not None
+    w = truth["w_draw"]
+    np.testing.assert_allclose(it.interface_width.values, np.nanmean(w, -1), rtol=1e-12)
+    np.testing.assert_allclose(it.interface_width_se.values,
+                               np.nanstd(w, -1, ddof=1) / np.sqrt(8), rtol=1e-10)
+    p, pe = it.width_exponent.values, it.width_exponent_err.values
+    assert np.all(pe > 0) and np.all(pe < 0.05)
+    assert np.all(abs(p - p_true) < 3.5 * pe)
+    pp = it.attrs["width_exponent_pooled"]
+    ppe = it.attrs["width_exponent_pooled_err"]
+    assert abs(pp - p_true) < 3 * ppe and ppe < abs(p_true - 0.5)  # resolves p != 1/2
+    assert it.attrs["width_exponent_theory"] == 0.5
+    # the synthetic gamma is the square-gradient value with 1 % noise
+    np.testing.assert_allclose(it.surface_tension_ratio.values, 1.0, atol=0.02)
+
+
+def test_interface_absent_returns_none():
+    ds, _ = make_sweep(slab=False)
+    assert A.interface_table(ds) is None
+
+
+# ----------------------------------------------------------------------------------------
+# partial and dask-backed sweeps
+# ----------------------------------------------------------------------------------------
+
+def test_partial_sweep_reported(tmp_path):
+    ds, _ = make_sweep(pending=[(3, 0), (3, 1), (2, 3)], unstable=[(0, 0, 1)])
+    t = A.coexistence_table(ds)
+    assert int(t.n_pending.sel(temperature=1.1, M=0.5)) == 6
+    assert np.isnan(float(t.rho_liquid.sel(temperature=1.1, M=0.5)))
+    assert np.isfinite(float(t.rho_liquid.sel(temperature=1.1, M=2.0)))
+    paths = A.analyze(ds, tmp_path / "rep", figures=False)
+    rep = open(paths["report_md"]).read()
+    assert "partial" in rep
+    assert "Pending" in rep and "T=1.1, M=0.5: 6/6" in rep and "T=1, M=4: 6/6" in rep
+    assert "Unstable" in rep and "T=0.8, M=0.5: 1/6" in rep
+
+
+def test_all_pending_sweep(tmp_path):
+    ds, _ = make_sweep(temperatures=(0.9, 1.0), Ms=(1.0,), pending=[(0, 0), (1, 0)])
+    paths = A.analyze(ds, tmp_path)
+    assert os.path.getsize(paths["phase_diagram_png"]) > 0
+    assert "partial" in open(paths["report_md"]).read()
+
+
+def _counting_scheduler(calls):
+    def get(dsk, keys, **kw):
+        calls.append(1)
+        return dask.get(dsk, keys, **kw)
+    return get
+
+
+def test_dask_chunked_matches_in_memory(tmp_path):
+    ds, _ = make_sweep(pending=[(3, 2)], unstable=[(1, 1, 1)])
+    path = tmp_path / "sweep.nc"
+    ds.to_netcdf(path)
+    t_mem = A.coexistence_table(ds)
+    i_mem = A.interface_table(ds)
+    with xr.open_dataset(path, chunks={"temperature": 1, "replica": 2}) as dsk:
+        assert dsk.rho_liquid.chunks is not None
+        calls = []
+        with dask.config.set(scheduler=_counting_scheduler(calls)):
+            t_dask = A.coexistence_table(dsk)
+        assert len(calls) == 1  # one pass over the data
+        # inputs stay lazy, outputs are small numpy arrays
+        assert dsk.rho_liquid.chunks is not None and not dsk.density_histogram.variable._in_memory
+        for v in t_dask.variables.values():
+            assert not isinstance(v.data, dask.array.Array)
+        assert t_dask.nbytes < 20_000
+        xr.testing.assert_allclose(t_mem, t_dask)
+        i_dask = A.interface_table(dsk)
+        xr.testing.assert_allclose(i_mem, i_dask)
+        h_mem, h_dask = A.mean_histogram(ds), A.mean_histogram(dsk)
+        xr.testing.assert_allclose(h_mem, h_dask)
+        th_mem, th_dask = A.thermal_summary(ds), A.thermal_summary(dsk)
+        xr.testing.assert_allclose(th_mem, th_dask)
+        # the full analysis computes all reductions in one pass
+        calls.clear()
+        with dask.config.set(scheduler=_counting_scheduler(calls)):
+            paths = A.analyze(dsk, tmp_path / "rep", figures=False)
+        assert len(calls) <= 3
+        assert os.path.exists(paths["report_md"])
+
+
+def test_open_mfdataset_directory_and_script(tmp_path):
+    ds, _ = make_sweep(temperatures=(0.8, 0.9, 1.0), Ms=(1.0, 2.0), pending=[(2, 0)])
+    d = tmp_path / "sweep"
+    d.mkdir()
+    for i in range(ds.sizes["temperature"]):  # one file per point, (T=0.9, M=2) missing
+        for j in range(ds.sizes["M"]):
+            if (i, j) != (1, 1):
+                ds.isel(temperature=[i], M=[j]).to_netcdf(d / f"point_{i:02d}_{j:02d}.nc")
+    out = tmp_path / "report"
+    env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               MPLBACKEND="Agg")
+    r = subprocess.run([sys.executable, os.path.join(REPO, "analysis", "coexistence_curve.py"),
+                        str(d), "--out", str(out), "--no-figures"], capture_output=True, text=True, env=env,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (out / "report.md").exists() and (out / "coexistence.csv").exists()
+    t_script = xr.open_dataset(out / "derived.nc")
+    t_mem = A.coexistence_table(ds)
+    exp = t_mem.rho_liquid.values.copy()
+    exp[1, 1] = np.nan
+    np.testing.assert_allclose(t_script.rho_liquid.values, exp)
+    # the missing point and the pending one are both reported as pending
+    assert int(t_script.n_pending[1, 1]) == 6 and int(t_script.n_pending[2, 0]) == 6
+    assert int(t_script.n_pending.sum()) == 12
+    t_script.close()
+    rep = (out / "report.md").read_text()
+    assert "T=0.9, M=2: 6/6" in rep and "T=1, M=1: 6/6" in rep
+
+
+# ----------------------------------------------------------------------------------------
+# analyze and figures
+# ----------------------------------------------------------------------------------------
+
+def test_analyze_writes_files(tmp_path):
+    ds, _ = make_sweep(unstable=[(0, 1, 2)])
+    paths = A.analyze(ds, tmp_path / "out", fit_beta=True)
+    for key in ("coexistence_csv", "critical_point_csv", "interface_csv", "interface_fit_csv",
+                "thermal_csv", "derived_nc", "phase_diagram_png", "density_histograms_png",
+                "interface_width_png", "surface_tension_png", "report_md"):
+        assert key in paths, key
+        assert os.path.getsize(paths[key]) > 0, key
+    for key, p in paths.items():
+        assert os.path.exists(p)
+        if p.endswith(".png"):
+            with open(p, "rb") as fh:
+                assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+        if p.endswith(".csv"):
+            with open(p, newline="") as fh:
+                rows = list(csv.DictReader(fh))
+            assert rows, key
+    rows = list(csv.DictReader(open(paths["coexistence_csv"])))
+    assert len(rows) == 4 * 4 and "rho_liquid_se" in rows[0]
+    cp = list(csv.DictReader(open(paths["critical_point_csv"])))
+    assert {r["M"] for r in cp} >= {"all"} and len(cp) == 2 * (4 + 1)
+    pooled = [r for r in cp if r["M"] == "all" and r["beta_free"] == "False"][0]
+    # the synthetic data follow the exact binodal: T_c close to 32/27
+    assert abs(float(pooled["T_c"]) - TC_EXACT) < 0.05
+    rep = open(paths["report_md"]).read()
+    for name in ("phase_diagram.png", "density_histograms.png", "interface_width.png",
+                 "surface_tension.png"):
+        assert f"]({name})" in rep
+    assert "coexistence.csv" in rep and "| T |" in rep
+    der = xr.open_dataset(paths["derived_nc"])
+    assert {"rho_liquid", "density_histogram_mean", "interface_width", "width_exponent",
+            "mean_temperature_tail"} <= set(der.data_vars)
+    assert der.attrs["git_commit"] == "deadbeef"
+    der.close()
+
+
+def test_figures_return_figures(tmp_path):
+    from matplotlib.figure import Figure
+
+    ds, _ = make_sweep()
+    t = A.coexistence_table(ds)
+    fit = A.estimate_critical_point(t)
+    fig = F.phase_diagram(t, fit=fit, path=tmp_path / "pd.png")
+    assert isinstance(fig, Figure) and os.path.getsize(tmp_path / "pd.png") > 0
+    fig = F.density_histograms(ds, path=tmp_path / "h.png", logy=True)
+    assert isinstance(fig, Figure) and len(fig.axes) >= 4
+    it = A.interface_table(ds)
+    assert isinstance(F.interface_width(it, path=tmp_path / "w.png"), Figure)
+    assert isinstance(F.surface_tension(it), Figure)
+
+
+def test_analyze_bulk_scene_and_bytes_status(tmp_path):
+    ds, _ = make_sweep(slab=False, unstable=[(0, 0, 0)])
+    ds["status"] = ds["status"].astype("S13")  # char-array encodings decode to bytes
+    t = A.coexistence_table(ds)
+    assert int(t.n_unstable.sum()) == 1 and int(t.n_separated.sum()) == 4 * 4 * 6 - 1
+    paths = A.analyze(ds, tmp_path, figures=False)
+    assert "interface_csv" not in paths and "interface_width_png" not in paths
+    assert "not a slab scene" in open(paths["report_md"]).read()

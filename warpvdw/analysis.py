@@ -1,0 +1,1228 @@
+"""Analysis of warpvdw phase-diagram sweeps.
+
+Every function here takes the sweep dataset described in the sweep schema (see
+``analysis/README.md``): dimensions ``temperature`` (T), ``M`` (gradient coefficient),
+``replica`` (R), ``density_bin`` (B) and ``time``; per-replica estimates ``rho_liquid``,
+``rho_gas`` and ``status`` of shape (T, M, R); normalised ``density_histogram`` of shape
+(T, M, R, B); optional slab-interface variables ``interface_width``, ``surface_tension``,
+``rho_liquid_profile``, ``rho_gas_profile`` of shape (T, M, R); time series of shape
+(T, M, R, time).
+
+The dataset may be lazily loaded (dask-backed, e.g. from ``xr.open_mfdataset``), partial
+(points with status ``"pending"`` are all NaN) and larger than memory.  Nothing here calls
+``.load()``/``.values`` on a full-size variable: every reduction over ``replica`` (and
+``time``) is built lazily and only the small reduced results, of shape (T, M) or (T, M, B),
+are computed.
+
+Units are the reduced units of the simulation: temperature k_B T / epsilon, mass density
+m / l^d (d = 2 by default), the gradient coefficient M in the units of the capillary
+pressure tensor (eq. 3), interface width in length units l, surface tension in energy per
+l^(d-1).  The van der Waals reference (binodal, spinodal, critical point) is
+``warpvdw.eos`` with its default parameters (a = 2, b = 0.5, k_B = 1).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import warnings
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+__all__ = [
+    "STATUS_VALUES",
+    "coexistence_table",
+    "exact_binodal",
+    "exact_spinodal",
+    "exact_critical_point",
+    "CriticalPointFit",
+    "estimate_critical_point",
+    "critical_point_fits",
+    "mean_histogram",
+    "histogram_peaks",
+    "interface_table",
+    "fit_interface_width",
+    "thermal_summary",
+    "analyze",
+]
+
+#: The allowed values of the ``status`` variable.
+STATUS_VALUES = ("ok", "unstable", "not_separated", "pending")
+
+REPLICA = "replica"
+DENSITY_UNITS_DEFAULT = "reduced (m / l^d)"
+TEMPERATURE_UNITS_DEFAULT = "reduced (k_B T / epsilon)"
+
+#: Global attributes of the sweep dataset that are carried into derived products.
+PROVENANCE_ATTRS = ("warpvdw_version", "git_commit", "config_hash", "warp_version",
+                    "device", "scene")
+
+
+# ----------------------------------------------------------------------------------------
+# van der Waals reference (warpvdw.eos)
+# ----------------------------------------------------------------------------------------
+
+def _eos():
+    try:
+        from warpvdw import eos
+    except ImportError as exc:  # pragma: no cover - depends on the tree state
+        raise ImportError("warpvdw.analysis needs warpvdw.eos (coexistence, spinodal, "
+                          "critical_point)") from exc
+    return eos
+
+
+def exact_critical_point() -> tuple[float, float, float]:
+    """Exact van der Waals critical point (T_c, rho_c, p_c) from ``warpvdw.eos``.
+
+    For a = 2, b = 0.5, k_B = 1: T_c = 32/27 (reduced temperature), rho_c = 2/3 (mass
+    density).
+    """
+    Tc, rhoc, pc = _eos().critical_point()
+    return float(Tc), float(rhoc), float(pc)
+
+
+def _apply_below_tc(func, T, n_out):
+    """Evaluate the vectorised ``func(T)`` for T < T_c only; NaN elsewhere.
+
+    Returns ``n_out`` float arrays of the shape of ``T``.  Falls back to a per-element
+    evaluation if ``func`` is not vectorised or fails on some element.
+    """
+    T = np.asarray(T, dtype=float)
+    Tc = exact_critical_point()[0]
+    out = [np.full(T.shape, np.nan) for _ in range(n_out)]
+    mask = np.isfinite(T) & (T > 0) & (T < Tc)
+    if not mask.any():
+        return out
+    try:
+        res = func(T[mask])
+        for o, r in zip(out, res):
+            o[mask] = np.asarray(r, dtype=float)
+    except Exception:  # per element, skipping points the EOS cannot solve
+        for idx in zip(*np.nonzero(mask)):
+            try:
+                res = func(float(T[idx]))
+                for o, r in zip(out, res):
+                    o[idx] = float(np.asarray(r, dtype=float).reshape(-1)[0])
+            except Exception:
+                pass
+    return out
+
+
+def exact_binodal(T) -> tuple[np.ndarray, np.ndarray]:
+    """Exact coexistence densities (rho_gas, rho_liquid) at temperatures ``T``.
+
+    ``T`` is any array-like of reduced temperatures; the outputs have its shape and are NaN
+    where T >= T_c.
+    """
+    def f(t):
+        c = _eos().coexistence(t)
+        return c.rho_gas, c.rho_liquid
+    g, l = _apply_below_tc(f, T, 2)
+    return g, l
+
+
+def exact_spinodal(T) -> tuple[np.ndarray, np.ndarray]:
+    """Exact spinodal densities (rho_low, rho_high) at temperatures ``T`` (NaN for T >= T_c)."""
+    def f(t):
+        lo, hi = _eos().spinodal(t)
+        return lo, hi
+    lo, hi = _apply_below_tc(f, T, 2)
+    return lo, hi
+
+
+# ----------------------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------------------
+
+def _status_eq(status: xr.DataArray, value: str) -> xr.DataArray:
+    """Lazy boolean ``status == value`` robust to str, bytes and object encodings."""
+    kind = status.dtype.kind
+    if kind == "S":
+        return status == value.encode()
+    if kind == "O":
+        return (status == value) | (status == value.encode())
+    return status == value
+
+
+def _ok_mask(ds: xr.Dataset, *variables: str) -> xr.DataArray:
+    """Lazy mask (T, M, R): status is "ok" and every named variable is finite."""
+    if "status" in ds:
+        mask = _status_eq(ds["status"], "ok")
+    else:
+        mask = None
+    for v in variables:
+        fin = np.isfinite(ds[v])
+        mask = fin if mask is None else (mask & fin)
+    return mask
+
+
+def _mean_se(x: xr.DataArray, n: xr.DataArray, dim: str = REPLICA):
+    """Lazy mean and standard error std(ddof=1)/sqrt(n) over ``dim`` of an already-masked
+    array; the mean is NaN for n = 0 and the error NaN for n < 2."""
+    mean = x.mean(dim, skipna=True).where(n >= 1)
+    std = x.std(dim, ddof=1, skipna=True)
+    se = (std / np.sqrt(n.where(n >= 2))).where(n >= 2)
+    return mean, se
+
+
+def _compute(*objs):
+    """Compute xarray objects together (one pass over a dask-backed dataset)."""
+    import dask
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return dask.compute(*objs)
+
+
+def _density_units(ds: xr.Dataset) -> str:
+    for name in ("rho_liquid", "density_bin"):
+        if name in ds.variables and "units" in ds[name].attrs:
+            return str(ds[name].attrs["units"])
+    return DENSITY_UNITS_DEFAULT
+
+
+def _replica_dim(ds) -> str:
+    return REPLICA
+
+
+def _set(da: xr.DataArray, units: str | None, long_name: str, **extra) -> xr.DataArray:
+    attrs = {"long_name": long_name}
+    if units is not None:
+        attrs["units"] = units
+    attrs.update(extra)
+    da.attrs = attrs
+    return da
+
+
+# ----------------------------------------------------------------------------------------
+# 1. coexistence table
+# ----------------------------------------------------------------------------------------
+
+def _coexistence_lazy(ds: xr.Dataset) -> xr.Dataset:
+    """The lazy (not yet computed) part of :func:`coexistence_table`."""
+    r = _replica_dim(ds)
+    units = _density_units(ds)
+    valid = _ok_mask(ds, "rho_liquid", "rho_gas")
+    rl = ds["rho_liquid"].where(valid)
+    rg = ds["rho_gas"].where(valid)
+    n = valid.sum(r)
+    out = {}
+    for name, x, lname in (
+        ("rho_liquid", rl, "liquid coexistence density"),
+        ("rho_gas", rg, "gas coexistence density"),
+        ("diameter", (rl + rg) / 2, "coexistence diameter (rho_liquid + rho_gas) / 2"),
+        ("order_parameter", rl - rg, "order parameter rho_liquid - rho_gas"),
+    ):
+        m, se = _mean_se(x, n, r)
+        out[name] = _set(m, units, f"mean {lname} over separated replicas")
+        out[name + "_se"] = _set(se, units, f"standard error of the mean {lname} "
+                                 "(std ddof=1 / sqrt(n_separated); NaN for n < 2)")
+    out["n_separated"] = _set(n.astype("int64"), "1",
+                              "number of replicas with status 'ok' (phase separated)")
+    if "status" in ds:
+        known = None
+        for st in ("unstable", "not_separated"):
+            m = _status_eq(ds["status"], st)
+            known = m if known is None else (known | m)
+            out["n_" + st] = _set(m.sum(r).astype("int64"), "1",
+                                  f"number of replicas with status '{st}'")
+        # "pending", or no valid status at all (a point missing from a partial sweep)
+        pend = ~(known | _status_eq(ds["status"], "ok"))
+        out["n_pending"] = _set(pend.sum(r).astype("int64"), "1",
+                                "number of replicas with status 'pending' (or missing)")
+    nrep = xr.zeros_like(n, dtype="int64") + ds.sizes[r]
+    out["n_replicas"] = _set(nrep, "1", "number of replicas")
+    table = xr.Dataset(out)
+    if "density_floor" in ds:
+        df = ds["density_floor"]
+        if r not in df.dims:
+            table["density_floor"] = df
+    return table
+
+
+def _finish_coexistence(table: xr.Dataset, ds_attrs: dict) -> xr.Dataset:
+    units = table["rho_liquid"].attrs.get("units", DENSITY_UNITS_DEFAULT)
+    T = table["temperature"]
+    g, l = exact_binodal(T.values)
+    table["rho_gas_exact"] = _set(xr.DataArray(g, coords={"temperature": T}, dims=("temperature",)),
+                                  units, "exact van der Waals binodal gas density (NaN for T >= T_c)")
+    table["rho_liquid_exact"] = _set(xr.DataArray(l, coords={"temperature": T}, dims=("temperature",)),
+                                     units, "exact van der Waals binodal liquid density "
+                                     "(NaN for T >= T_c)")
+    for ph in ("liquid", "gas"):
+        ex = table[f"rho_{ph}_exact"]
+        table[f"rho_{ph}_rel_error"] = _set((table[f"rho_{ph}"] - ex) / ex, "1",
+                                            f"relative deviation of the {ph} density from the "
+                                            "exact binodal, (sim - exact) / exact")
+        table[f"rho_{ph}_rel_error_se"] = _set(table[f"rho_{ph}_se"] / abs(ex), "1",
+                                               f"standard error of rho_{ph}_rel_error")
+    Tc, rhoc, pc = exact_critical_point()
+    table.attrs = {k: ds_attrs[k] for k in PROVENANCE_ATTRS if k in ds_attrs}
+    table.attrs.update({
+        "title": "warpvdw coexistence table",
+        "T_c_exact": Tc, "rho_c_exact": rhoc, "p_c_exact": pc,
+        "comment": "means over replicas with status 'ok'; standard errors std(ddof=1)/sqrt(n)",
+    })
+    if "temperature" in table.coords and "units" not in table["temperature"].attrs:
+        table["temperature"].attrs.update(units=TEMPERATURE_UNITS_DEFAULT,
+                                          long_name="thermostat target temperature")
+    return table
+
+
+def coexistence_table(ds: xr.Dataset) -> xr.Dataset:
+    """Coexistence densities per (temperature, M), averaged over replicas.
+
+    Parameters
+    ----------
+    ds : sweep dataset (may be dask-backed and partial) with ``rho_liquid``, ``rho_gas`` and
+        ``status`` of shape (T, M, R).
+
+    Returns
+    -------
+    xr.Dataset over (temperature, M), computed (numpy-backed, small), with
+
+    - ``rho_liquid``, ``rho_gas``: mean over the replicas with status "ok" [mass density];
+      NaN where no replica separated.
+    - ``rho_liquid_se``, ``rho_gas_se``: standard errors std(ddof=1)/sqrt(n); NaN for n < 2.
+    - ``diameter``, ``order_parameter`` (+ ``_se``): per-replica (rho_l + rho_g)/2 and
+      rho_l - rho_g averaged the same way (their errors include the l/g correlation).
+    - ``n_separated`` (status "ok"), ``n_unstable``, ``n_not_separated``, ``n_pending``,
+      ``n_replicas`` (integer counts).
+    - ``rho_liquid_exact``, ``rho_gas_exact`` (temperature,): van der Waals binodal from
+      ``warpvdw.eos``, NaN for T >= T_c.
+    - ``rho_{liquid,gas}_rel_error`` (+ ``_se``): (sim - exact) / exact, dimensionless.
+    - ``density_floor`` if the sweep has it.
+    """
+    (table,) = _compute(_coexistence_lazy(ds))
+    return _finish_coexistence(table, dict(ds.attrs))
+
+
+# ----------------------------------------------------------------------------------------
+# 2. critical point from rectilinear diameters + scaling law
+# ----------------------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class CriticalPointFit:
+    """Result of :func:`estimate_critical_point`.
+
+    The model, fitted jointly to the diameter d(T) = (rho_l + rho_g)/2 and the order
+    parameter s(T) = rho_l - rho_g::
+
+        d(T) = rho_c + A (T_c - T)          (law of rectilinear diameters)
+        s(T) = B (T_c - T)^beta             (scaling law; beta = 1/2 mean field by default)
+
+    Uncertainties are 1 sigma from the curve_fit covariance (inflated by the reduced chi^2
+    when it exceeds 1, see ``covariance_scaled``).  Temperatures are reduced k_B T/epsilon,
+    densities reduced mass densities.
+    """
+
+    success: bool
+    message: str
+    M: float | None
+    T_c: float = math.nan
+    T_c_err: float = math.nan
+    rho_c: float = math.nan
+    rho_c_err: float = math.nan
+    A: float = math.nan
+    A_err: float = math.nan
+    B: float = math.nan
+    B_err: float = math.nan
+    beta: float = 0.5
+    beta_err: float = math.nan
+    beta_free: bool = False
+    chi2: float = math.nan
+    dof: int = 0
+    chi2_red: float = math.nan
+    weighted: bool = False
+    covariance_scaled: bool = False
+    n_temperatures: int = 0
+    n_points: int = 0
+    T_min_used: float = math.nan
+    T_max_used: float = math.nan
+    T_c_exact: float = math.nan
+    rho_c_exact: float = math.nan
+    covariance: np.ndarray | None = dataclasses.field(default=None, repr=False)
+    parameter_names: tuple = dataclasses.field(default=(), repr=False)
+
+    @property
+    def T_c_deviation_sigma(self) -> float:
+        """(T_c - T_c_exact) / T_c_err."""
+        return (self.T_c - self.T_c_exact) / self.T_c_err if self.T_c_err > 0 else math.nan
+
+    @property
+    def rho_c_deviation_sigma(self) -> float:
+        """(rho_c - rho_c_exact) / rho_c_err."""
+        return (self.rho_c - self.rho_c_exact) / self.rho_c_err if self.rho_c_err > 0 else math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        """Flat dict of scalars (no covariance), for CSV rows and netCDF attributes."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+             if f.name not in ("covariance", "parameter_names")}
+        d["M"] = "all" if self.M is None else self.M
+        d["T_c_deviation_sigma"] = self.T_c_deviation_sigma
+        d["rho_c_deviation_sigma"] = self.rho_c_deviation_sigma
+        return d
+
+
+def _fill_sigma(sig: np.ndarray, scale: np.ndarray | None = None):
+    """Replace missing/non-positive standard errors by the median of the others.
+
+    Returns (sigma or None if no error is usable, bool weighted).
+    """
+    sig = np.asarray(sig, dtype=float).copy()
+    good = np.isfinite(sig) & (sig > 0)
+    if not good.any():
+        return None, False
+    if not good.all():
+        if scale is not None:  # fill with the median relative error times the value
+            rel = np.median(sig[good] / np.abs(scale[good]))
+            sig[~good] = rel * np.abs(scale[~good])
+            still = ~(np.isfinite(sig) & (sig > 0))
+            sig[still] = np.median(sig[good])
+        else:
+            sig[~good] = np.median(sig[good])
+    return sig, True
+
+
+def estimate_critical_point(table: xr.Dataset, M: float | None = None, *,
+                            beta: float = 0.5, fit_beta: bool = False,
+                            T_min: float | None = None, T_max: float | None = None,
+                            min_separated: int = 1,
+                            inflate_by_chi2: bool = True) -> CriticalPointFit:
+    """Estimate (T_c, rho_c) from a coexistence table.
+
+    Fits, with ``scipy.optimize.curve_fit`` weighted by the standard errors, the law of
+    rectilinear diameters (rho_l + rho_g)/2 = rho_c + A (T_c - T) jointly with the scaling
+    law rho_l - rho_g = B (T_c - T)^beta over the temperatures with at least
+    ``min_separated`` separated replicas.
+
+    Parameters
+    ----------
+    table : output of :func:`coexistence_table` (dims temperature, M).
+    M : gradient coefficient to fit (nearest value in the table); ``None`` pools all M
+        (every (T, M) point is one datum).
+    beta : critical exponent, fixed at the mean-field 1/2 unless ``fit_beta``.
+    fit_beta : also fit beta (starting at ``beta``), bounded to (0.05, 1.5).
+    T_min, T_max : restrict the fitted temperature range (the scaling law is asymptotic).
+    min_separated : minimum replicas with status "ok" for a (T, M) point to be used.
+    inflate_by_chi2 : multiply the covariance by chi^2/dof when it exceeds 1 (errors then
+        reflect the scatter about the model as well as the replica standard errors).
+
+    Returns
+    -------
+    CriticalPointFit with T_c, rho_c, A, B (and beta) with 1-sigma uncertainties, the
+    goodness of fit and the exact van der Waals values (T_c_exact = 32/27 for a=2, b=0.5).
+    ``success`` is False (with a ``message``) if there are too few temperatures.
+    """
+    from scipy.optimize import curve_fit
+
+    Tc_ex, rhoc_ex, _ = exact_critical_point()
+    sub = table
+    Mval = None
+    if M is not None and "M" in table.dims:
+        sub = table.sel(M=M, method="nearest")
+        Mval = float(sub["M"])
+    names = ("T_c", "rho_c", "A", "B") + (("beta",) if fit_beta else ())
+    res = CriticalPointFit(success=False, message="", M=Mval, beta=beta, beta_free=fit_beta,
+                           T_c_exact=Tc_ex, rho_c_exact=rhoc_ex, parameter_names=names)
+
+    T, sub_b = xr.broadcast(sub["temperature"], sub["diameter"])
+    T = np.asarray(T, dtype=float).ravel()
+    d = np.asarray(sub["diameter"].broadcast_like(sub_b), dtype=float).ravel()
+    sd = np.asarray(sub["diameter_se"].broadcast_like(sub_b), dtype=float).ravel()
+    s = np.asarray(sub["order_parameter"].broadcast_like(sub_b), dtype=float).ravel()
+    ss = np.asarray(sub["order_parameter_se"].broadcast_like(sub_b), dtype=float).ravel()
+    nsep = np.asarray(sub["n_separated"].broadcast_like(sub_b), dtype=float).ravel()
+    use = np.isfinite(T) & np.isfinite(d) & np.isfinite(s) & (s > 0) & (nsep >= min_separated)
+    if T_min is not None:
+        use &= T >= T_min
+    if T_max is not None:
+        use &= T <= T_max
+    T, d, sd, s, ss = T[use], d[use], sd[use], s[use], ss[use]
+    nT = len(np.unique(T))
+    res.n_temperatures, res.n_points = nT, int(use.sum())
+    npar = len(names)
+    need_T = 4 if fit_beta else 3
+    if nT < need_T or 2 * len(T) <= npar:
+        res.message = (f"need separated points at >= {need_T} temperatures for the fit, "
+                       f"have {nT}")
+        return res
+    res.T_min_used, res.T_max_used = float(T.min()), float(T.max())
+
+    # initial guess: s^(1/beta) is linear in T with root at T_c
+    y = s ** (1.0 / beta)
+    a1, a0 = np.polyfit(T, y, 1)
+    Tmax = T.max()
+    span = max(T.max() - T.min(), 1e-3 * abs(Tmax) + 1e-12)
+    Tc0 = -a0 / a1 if a1 < 0 else Tmax + 0.1 * span
+    if not np.isfinite(Tc0) or Tc0 <= Tmax:
+        Tc0 = Tmax + 0.1 * span
+    B0 = max(np.median(s / (Tc0 - T) ** beta), 1e-12)
+    A0, rc0 = np.polyfit(Tc0 - T, d, 1)
+    p0 = [Tc0, rc0, A0, B0] + ([beta] if fit_beta else [])
+    lo = [Tmax + 1e-9 * max(abs(Tmax), 1.0), -np.inf, -np.inf, 0.0] + ([0.05] if fit_beta else [])
+    hi = [np.inf, np.inf, np.inf, np.inf] + ([1.5] if fit_beta else [])
+    p0[0] = max(p0[0], lo[0] * (1 + 1e-6) + 1e-9)
+
+    def model(_x, Tc, rc, A, B, bet=beta):
+        dT = Tc - T
+        return np.concatenate([rc + A * dT, B * np.clip(dT, 0.0, None) ** bet])
+
+    ydata = np.concatenate([d, s])
+    sigma, weighted = _fill_sigma(np.concatenate([sd, ss]))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            popt, pcov = curve_fit(model, np.arange(len(ydata)), ydata, p0=p0, sigma=sigma,
+                                   absolute_sigma=weighted, bounds=(lo, hi), maxfev=20000)
+    except Exception as exc:  # pragma: no cover - defensive
+        res.message = f"curve_fit failed: {exc}"
+        return res
+    resid = ydata - model(None, *popt)
+    chi2 = float(np.sum((resid / sigma) ** 2)) if weighted else float(np.sum(resid ** 2))
+    dof = len(ydata) - npar
+    res.chi2, res.dof = chi2, dof
+    res.chi2_red = chi2 / dof if dof > 0 else math.nan
+    res.weighted = weighted
+    if weighted and inflate_by_chi2 and dof > 0 and res.chi2_red > 1:
+        pcov = pcov * res.chi2_red
+        res.covariance_scaled = True
+    perr = np.sqrt(np.clip(np.diag(pcov), 0, None))
+    for name, v, e in zip(names, popt, perr):
+        setattr(res, name, float(v))
+        setattr(res, name + "_err", float(e))
+    res.covariance = pcov
+    res.success = True
+    at_bound = abs(popt[0] - lo[0]) < 1e-6 * max(abs(lo[0]), 1.0)
+    res.message = "ok" + ("; T_c at its lower bound (highest separated temperature)"
+                          if at_bound else "")
+    return res
+
+
+def critical_point_fits(table: xr.Dataset, **kwargs) -> list[CriticalPointFit]:
+    """:func:`estimate_critical_point` for every M separately, then pooled over M (last).
+
+    ``kwargs`` are passed on.  Returns a list of :class:`CriticalPointFit`.
+    """
+    fits = []
+    if "M" in table.dims and table.sizes["M"] > 1:
+        for m in table["M"].values:
+            fits.append(estimate_critical_point(table, M=float(m), **kwargs))
+    elif "M" in table.dims:
+        fits.append(estimate_critical_point(table, M=float(table["M"].values[0]), **kwargs))
+        return fits
+    fits.append(estimate_critical_point(table, M=None, **kwargs))
+    return fits
+
+
+# ----------------------------------------------------------------------------------------
+# density histograms
+# ----------------------------------------------------------------------------------------
+
+def _bin_widths(ds: xr.Dataset) -> xr.DataArray:
+    """Widths (density_bin,) of the density bins, from the bounds if present."""
+    b = ds["density_bin"]
+    bname = b.attrs.get("bounds", "density_bin_bounds")
+    if bname in ds.variables:
+        bounds = ds[bname]
+        nv = [dim for dim in bounds.dims if dim != "density_bin"][0]
+        w = bounds.isel({nv: 1}) - bounds.isel({nv: 0})
+        return abs(w).drop_vars([c for c in w.coords if c != "density_bin"])
+    c = np.asarray(b.values, dtype=float)
+    return xr.DataArray(np.abs(np.gradient(c)) if len(c) > 1 else np.ones_like(c),
+                        coords={"density_bin": b}, dims=("density_bin",))
+
+
+def _histogram_lazy(ds: xr.Dataset) -> xr.Dataset:
+    r = _replica_dim(ds)
+    h = ds["density_histogram"]
+    finite = np.isfinite(h).all("density_bin")
+    if "status" in ds:
+        use = finite & (_status_eq(ds["status"], "ok") | _status_eq(ds["status"], "not_separated"))
+    else:
+        use = finite
+    n = use.sum(r)
+    mean = h.where(use).mean(r, skipna=True).where(n >= 1)
+    out = xr.Dataset({
+        "density_histogram_mean": _set(mean, h.attrs.get("units", "1 / (" + _density_units(ds) + ")"),
+                                       "replica-mean normalised probability density of "
+                                       "per-particle densities (status ok or not_separated)"),
+        "n_histograms": _set(n.astype("int64"), "1", "number of replica histograms averaged"),
+    })
+    return out
+
+
+def mean_histogram(ds: xr.Dataset) -> xr.Dataset:
+    """Replica-averaged density histograms.
+
+    Averages ``density_histogram`` (T, M, R, B) over replicas whose status is "ok" or
+    "not_separated" (pending and unstable replicas are excluded).  Returns a computed
+    Dataset with ``density_histogram_mean`` (T, M, B) [1 / mass density, normalised so that
+    sum(h * bin_width) = 1], ``n_histograms`` (T, M), ``density_bin_bounds`` and
+    ``density_bin_width`` (B,), and ``density_floor`` if present.
+    """
+    (h,) = _compute(_histogram_lazy(ds))
+    return _finish_histogram(h, ds)
+
+
+def _finish_histogram(h: xr.Dataset, ds: xr.Dataset) -> xr.Dataset:
+    h = h.copy()
+    w = _bin_widths(ds)
+    (w,) = _compute(w)
+    h["density_bin_width"] = _set(w, _density_units(ds), "width of the density bin")
+    bname = ds["density_bin"].attrs.get("bounds", "density_bin_bounds")
+    if bname in ds.variables:
+        (bnd,) = _compute(ds[bname])
+        h[bname] = bnd
+    if "density_floor" in ds and _replica_dim(ds) not in ds["density_floor"].dims:
+        (df,) = _compute(ds["density_floor"])
+        h["density_floor"] = df
+    return h
+
+
+def histogram_peaks(hist: xr.Dataset | xr.DataArray, rho_split: float | None = None) -> xr.Dataset:
+    """Gas and liquid peak positions of (replica-mean) density histograms.
+
+    ``hist`` is the output of :func:`mean_histogram` (or its ``density_histogram_mean``
+    DataArray, dims (..., density_bin)).  The gas peak is the most probable bin below
+    ``rho_split`` (default the exact critical density rho_c), the liquid peak the most
+    probable bin above it.  Returns ``rho_gas_peak`` and ``rho_liquid_peak`` of shape (T, M)
+    [mass density], NaN for empty histograms.  Crude (bin-centre resolution) and only
+    meaningful below T_c; a cross-check of the slab/cluster estimates.
+    """
+    h = hist["density_histogram_mean"] if isinstance(hist, xr.Dataset) else hist
+    if rho_split is None:
+        rho_split = exact_critical_point()[1]
+    c = np.asarray(h["density_bin"].values, dtype=float)
+    vals = np.asarray(h.transpose(..., "density_bin").values, dtype=float)
+    out = {}
+    for name, sel in (("rho_gas_peak", c < rho_split), ("rho_liquid_peak", c >= rho_split)):
+        part = np.where(sel, vals, -np.inf)
+        part = np.where(np.isfinite(part), part, -np.inf)
+        idx = np.argmax(part, axis=-1)
+        peak = c[idx]
+        empty = ~np.isfinite(np.take_along_axis(part, idx[..., None], -1)[..., 0]) | \
+            (np.take_along_axis(part, idx[..., None], -1)[..., 0] <= 0)
+        peak = np.where(empty, np.nan, peak)
+        dims = [d for d in h.transpose(..., "density_bin").dims if d != "density_bin"]
+        out[name] = _set(xr.DataArray(peak, dims=dims,
+                                      coords={d: h[d] for d in dims if d in h.coords}),
+                         h["density_bin"].attrs.get("units", DENSITY_UNITS_DEFAULT),
+                         f"density of the most probable bin {'below' if 'gas' in name else 'above'}"
+                         f" rho = {rho_split:.6g}")
+    return xr.Dataset(out)
+
+
+# ----------------------------------------------------------------------------------------
+# 3. interface vs square-gradient theory
+# ----------------------------------------------------------------------------------------
+
+def _interface_lazy(ds: xr.Dataset) -> xr.Dataset | None:
+    if "interface_width" not in ds:
+        return None
+    r = _replica_dim(ds)
+    units = _density_units(ds)
+    wunits = ds["interface_width"].attrs.get("units", "reduced (l)")
+    valid = _ok_mask(ds, "interface_width")
+    w = ds["interface_width"].where(valid)
+    n = valid.sum(r)
+    out = {}
+    m, se = _mean_se(w, n, r)
+    out["interface_width"] = _set(m, wunits, "mean tanh-profile interface width w "
+                                  "(rho = (rl+rg)/2 - (rl-rg)/2 tanh((x-x0)/w), w = 2/kappa)")
+    out["interface_width_se"] = _set(se, wunits, "standard error of the mean interface width")
+    out["n_interface"] = _set(n.astype("int64"), "1", "number of replicas with a fitted interface")
+    # profile densities: prefer the profile fit, else the coexistence estimates
+    lname = "rho_liquid_profile" if "rho_liquid_profile" in ds else "rho_liquid"
+    gname = "rho_gas_profile" if "rho_gas_profile" in ds else "rho_gas"
+    dens_ok = valid & np.isfinite(ds[lname]) & np.isfinite(ds[gname])
+    drho = (ds[lname] - ds[gname]).where(dens_ok)
+    nd = dens_ok.sum(r)
+    for name, x, ln in (("rho_liquid_profile", ds[lname].where(dens_ok), "liquid density of the profile"),
+                        ("rho_gas_profile", ds[gname].where(dens_ok), "gas density of the profile")):
+        mm, ee = _mean_se(x, nd, r)
+        out[name] = _set(mm, units, f"mean {ln} (from {lname if 'liquid' in name else gname})")
+        out[name + "_se"] = _set(ee, units, f"standard error of the mean {ln}")
+    Mda = ds["M"].astype(float)
+    gsg = (Mda * drho ** 2 / (3.0 * w)).where(dens_ok)
+    m, se = _mean_se(gsg, nd, r)
+    gunits = ds["surface_tension"].attrs.get("units", "reduced (epsilon / l^(d-1))") \
+        if "surface_tension" in ds else "reduced (epsilon / l^(d-1))"
+    out["surface_tension_sg"] = _set(m, gunits, "square-gradient surface tension "
+                                     "M (rho_l - rho_g)^2 / (3 w) from the measured profile, "
+                                     "replica mean")
+    out["surface_tension_sg_se"] = _set(se, gunits, "standard error of surface_tension_sg")
+    if "surface_tension" in ds:
+        vs = valid & np.isfinite(ds["surface_tension"])
+        ns = vs.sum(r)
+        m, se = _mean_se(ds["surface_tension"].where(vs), ns, r)
+        out["surface_tension"] = _set(m, gunits, "mean measured surface tension")
+        out["surface_tension_se"] = _set(se, gunits, "standard error of the mean surface tension")
+        out["n_surface_tension"] = _set(ns.astype("int64"), "1",
+                                        "number of replicas with a surface tension")
+    return xr.Dataset(out)
+
+
+def _finish_interface(it: xr.Dataset, ds_attrs: dict, fit: bool = True) -> xr.Dataset:
+    if "surface_tension" in it:
+        it["surface_tension_ratio"] = _set(it["surface_tension"] / it["surface_tension_sg"], "1",
+                                           "measured / square-gradient surface tension")
+    it.attrs = {k: ds_attrs[k] for k in PROVENANCE_ATTRS if k in ds_attrs}
+    it.attrs["title"] = "warpvdw interface table (square-gradient theory comparison)"
+    if fit:
+        fitds = fit_interface_width(it)
+        it = xr.merge([it, fitds], combine_attrs="override")
+        it.attrs.update(fitds.attrs)
+    return it
+
+
+def interface_table(ds: xr.Dataset, *, fit: bool = True) -> xr.Dataset | None:
+    """Interface widths and surface tensions vs (temperature, M) and square-gradient theory.
+
+    Parameters
+    ----------
+    ds : sweep dataset with ``interface_width`` (T, M, R) [length] and optionally
+        ``surface_tension`` (T, M, R), ``rho_liquid_profile``, ``rho_gas_profile``.
+    fit : also fit w = c M^p (see :func:`fit_interface_width`).
+
+    Returns
+    -------
+    None if the sweep has no ``interface_width`` (bulk scene).  Otherwise a computed Dataset
+    over (temperature, M): replica means and standard errors (std ddof=1 / sqrt(n)) of
+    ``interface_width``, ``surface_tension``, the profile densities, and of the
+    square-gradient prediction ``surface_tension_sg`` = M (rho_l - rho_g)^2 / (3 w)
+    (gamma = M int (drho/dz)^2 dz for the tanh profile) computed per replica from the
+    measured width and profile densities; ``surface_tension_ratio`` = measured / predicted;
+    plus the per-temperature power-law fit variables and pooled exponent attributes of
+    :func:`fit_interface_width`.
+    """
+    lazy = _interface_lazy(ds)
+    if lazy is None:
+        return None
+    (it,) = _compute(lazy)
+    return _finish_interface(it, dict(ds.attrs), fit=fit)
+
+
+def _powerlaw_fit(M, w, sw):
+    """curve_fit of w = c M^p; returns (c, c_err, p, p_err, chi2_red, weighted)."""
+    from scipy.optimize import curve_fit
+
+    M, w = np.asarray(M, float), np.asarray(w, float)
+    if len(M) < 2:
+        return (math.nan,) * 5 + (False,)
+    p1, lc = np.polyfit(np.log(M), np.log(w), 1)
+    sigma, weighted = _fill_sigma(sw, scale=w)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            popt, pcov = curve_fit(lambda m, c, p: c * m ** p, M, w, p0=[math.exp(lc), p1],
+                                   sigma=sigma, absolute_sigma=weighted, maxfev=20000)
+    except Exception:  # pragma: no cover
+        return math.exp(lc), math.nan, p1, math.nan, math.nan, False
+    dof = len(M) - 2
+    resid = w - popt[0] * M ** popt[1]
+    chi2 = float(np.sum((resid / sigma) ** 2)) if weighted else float(np.sum(resid ** 2))
+    chi2_red = chi2 / dof if dof > 0 else math.nan
+    if dof <= 0:
+        perr = [math.nan, math.nan]
+    else:
+        if weighted and chi2_red > 1:
+            pcov = pcov * chi2_red
+        perr = np.sqrt(np.clip(np.diag(pcov), 0, None))
+    return float(popt[0]), float(perr[0]), float(popt[1]), float(perr[1]), chi2_red, weighted
+
+
+def fit_interface_width(itable: xr.Dataset, min_points: int = 2) -> xr.Dataset:
+    """Fit the interface width to w = c M^p (square-gradient theory: p = 1/2).
+
+    Parameters
+    ----------
+    itable : output of :func:`interface_table` (needs ``interface_width``, optionally
+        ``interface_width_se``; dims temperature, M).
+    min_points : minimum number of M values with a finite width at a temperature.
+
+    Returns
+    -------
+    Dataset over temperature: ``width_exponent`` p and ``width_exponent_err`` (1 sigma,
+    NaN with only 2 points), ``width_amplitude`` c (+ ``_err``), ``width_amplitude_sqrt``
+    (the least-squares c of w = c sqrt(M), the theory line), ``width_fit_chi2_red`` and
+    ``width_fit_n_M``.  Attributes: ``width_exponent_pooled`` (+ ``_err``), one exponent
+    shared by all temperatures with a separate amplitude per temperature;
+    ``width_exponent_theory`` = 0.5.  Fits use ``scipy.optimize.curve_fit`` weighted by the
+    standard errors (covariance inflated by chi^2/dof when > 1).
+    """
+    from scipy.optimize import curve_fit
+
+    w = itable["interface_width"].transpose("temperature", "M")
+    sw = itable["interface_width_se"].transpose("temperature", "M") \
+        if "interface_width_se" in itable else xr.full_like(w, np.nan)
+    Mv = np.asarray(itable["M"].values, float)
+    W, SW = np.asarray(w.values, float), np.asarray(sw.values, float)
+    nT = W.shape[0]
+    names = ("width_exponent", "width_exponent_err", "width_amplitude", "width_amplitude_err",
+             "width_fit_chi2_red")
+    res = {k: np.full(nT, np.nan) for k in names}
+    res["width_amplitude_sqrt"] = np.full(nT, np.nan)
+    nM = np.zeros(nT, dtype="int64")
+    pooled = []  # (temperature index, M, w, sigma)
+    for i in range(nT):
+        m = np.isfinite(W[i]) & (W[i] > 0) & np.isfinite(Mv) & (Mv > 0)
+        nM[i] = int(m.sum())
+        if nM[i] < max(min_points, 1):
+            continue
+        sig, weighted = _fill_sigma(SW[i][m], scale=W[i][m])
+        wt = 1.0 / sig ** 2 if weighted else np.ones(nM[i])
+        x = np.sqrt(Mv[m])
+        res["width_amplitude_sqrt"][i] = np.sum(wt * x * W[i][m]) / np.sum(wt * x * x)
+        if nM[i] < 2:
+            continue
+        c, ce, p, pe, chi, _ = _powerlaw_fit(Mv[m], W[i][m], SW[i][m])
+        res["width_amplitude"][i], res["width_amplitude_err"][i] = c, ce
+        res["width_exponent"][i], res["width_exponent_err"][i] = p, pe
+        res["width_fit_chi2_red"][i] = chi
+        pooled.append((i, Mv[m], W[i][m], SW[i][m]))
+
+    attrs = {"width_exponent_theory": 0.5,
+             "width_exponent_pooled": math.nan, "width_exponent_pooled_err": math.nan,
+             "width_exponent_pooled_chi2_red": math.nan, "width_exponent_pooled_n_points": 0}
+    npts = sum(len(p[1]) for p in pooled)
+    if pooled and npts > len(pooled) + 1:
+        Ms = np.concatenate([p[1] for p in pooled])
+        Ws = np.concatenate([p[2] for p in pooled])
+        Ss = np.concatenate([p[3] for p in pooled])
+        grp = np.concatenate([np.full(len(p[1]), k) for k, p in enumerate(pooled)])
+        sigma, weighted = _fill_sigma(Ss, scale=Ws)
+        K = len(pooled)
+        p0 = [np.nanmedian(res["width_exponent"][[p[0] for p in pooled]])] + \
+            [res["width_amplitude"][p[0]] for p in pooled]
+        p0 = [0.5 if not np.isfinite(v) else v for v in p0]
+
+        def model(_x, p, *cs):
+            return np.asarray(cs)[grp] * Ms ** p
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                popt, pcov = curve_fit(model, np.arange(len(Ws)), Ws, p0=p0, sigma=sigma,
+                                       absolute_sigma=weighted, maxfev=20000)
+            resid = Ws - model(None, *popt)
+            chi2 = float(np.sum((resid / sigma) ** 2)) if weighted else float(np.sum(resid ** 2))
+            dof = len(Ws) - (K + 1)
+            chi2_red = chi2 / dof if dof > 0 else math.nan
+            if weighted and dof > 0 and chi2_red > 1:
+                pcov = pcov * chi2_red
+            attrs.update(width_exponent_pooled=float(popt[0]),
+                         width_exponent_pooled_err=float(np.sqrt(max(pcov[0, 0], 0.0))),
+                         width_exponent_pooled_chi2_red=float(chi2_red),
+                         width_exponent_pooled_n_points=int(len(Ws)))
+        except Exception:  # pragma: no cover
+            pass
+
+    T = itable["temperature"]
+    wunits = itable["interface_width"].attrs.get("units", "reduced (l)")
+    out = xr.Dataset(coords={"temperature": T})
+    out["width_exponent"] = _set(xr.DataArray(res["width_exponent"], dims="temperature", coords={"temperature": T}), "1",
+                                 "exponent p of the fit w = c M^p (square-gradient theory: 1/2)")
+    out["width_exponent_err"] = _set(xr.DataArray(res["width_exponent_err"], dims="temperature", coords={"temperature": T}), "1",
+                                     "1-sigma uncertainty of width_exponent")
+    out["width_amplitude"] = _set(xr.DataArray(res["width_amplitude"], dims="temperature", coords={"temperature": T}), None,
+                                  "amplitude c of the fit w = c M^p")
+    out["width_amplitude_err"] = _set(xr.DataArray(res["width_amplitude_err"], dims="temperature", coords={"temperature": T}), None,
+                                      "1-sigma uncertainty of width_amplitude")
+    out["width_amplitude_sqrt"] = _set(xr.DataArray(res["width_amplitude_sqrt"], dims="temperature", coords={"temperature": T}), None,
+                                       f"least-squares c of w = c sqrt(M) (theory line; w in {wunits})")
+    out["width_fit_chi2_red"] = _set(xr.DataArray(res["width_fit_chi2_red"], dims="temperature", coords={"temperature": T}), "1",
+                                     "reduced chi^2 of the power-law fit")
+    out["width_fit_n_M"] = _set(xr.DataArray(nM, dims="temperature", coords={"temperature": T}), "1",
+                                "number of M values in the power-law fit")
+    out.attrs = attrs
+    return out
+
+
+# ----------------------------------------------------------------------------------------
+# equilibration / energy bookkeeping from the time series
+# ----------------------------------------------------------------------------------------
+
+def _thermal_lazy(ds: xr.Dataset, tail_fraction: float) -> xr.Dataset | None:
+    if "time" not in ds.dims or "mean_temperature" not in ds:
+        return None
+    r = _replica_dim(ds)
+    nt = ds.sizes["time"]
+    start = min(int(nt * (1.0 - tail_fraction)), nt - 1)
+    tail = ds.isel(time=slice(start, None))
+    Tm = tail["mean_temperature"]
+    out = {}
+    per_rep = Tm.mean("time", skipna=True)
+    n = np.isfinite(per_rep).sum(r)
+    m, se = _mean_se(per_rep, n, r)
+    tunits = ds["temperature"].attrs.get("units", TEMPERATURE_UNITS_DEFAULT)
+    out["mean_temperature_tail"] = _set(m, tunits, f"time average over the last {tail_fraction:g} "
+                                        "of the run of the mean particle temperature, replica mean")
+    out["mean_temperature_tail_se"] = _set(se, tunits, "standard error over replicas")
+    out["n_time_series"] = _set(n.astype("int64"), "1", "replicas with a temperature time series")
+    if "total_energy" in ds and "thermostat_work" in ds:
+        # E - W_thermostat is conserved (thermostat work is cumulative, energy added)
+        c = ds["total_energy"] - ds["thermostat_work"]
+        c0 = c.isel(time=0, drop=True)
+        scale = abs(ds["total_energy"]).max("time", skipna=True)
+        drift = (abs(c - c0).max("time", skipna=True) / scale)
+        drift = drift.where(np.isfinite(c0))
+        out["energy_drift_max"] = _set(drift.max(r, skipna=True), "1",
+                                       "max over replicas and time of |(E - W) - (E - W)(t0)| / "
+                                       "max|E| (E total energy, W cumulative thermostat work)")
+    return xr.Dataset(out)
+
+
+def thermal_summary(ds: xr.Dataset, tail_fraction: float = 0.5) -> xr.Dataset | None:
+    """Equilibration check from the time series, over (temperature, M).
+
+    ``mean_temperature_tail`` (+ ``_se``): the mean particle temperature averaged over the
+    last ``tail_fraction`` of the time series and over replicas [reduced temperature];
+    ``temperature_rel_deviation`` = (that - target) / target; ``energy_drift_max``: the
+    largest relative change of E_total - W_thermostat (conserved when the thermostat work
+    is cumulative).  Returns None if the time series are absent.
+    """
+    lazy = _thermal_lazy(ds, tail_fraction)
+    if lazy is None:
+        return None
+    (th,) = _compute(lazy)
+    return _finish_thermal(th)
+
+
+def _finish_thermal(th: xr.Dataset) -> xr.Dataset:
+    th["temperature_rel_deviation"] = _set(
+        (th["mean_temperature_tail"] - th["temperature"]) / th["temperature"], "1",
+        "(mean_temperature_tail - target temperature) / target temperature")
+    return th
+
+
+# ----------------------------------------------------------------------------------------
+# 4. analyze: tables, derived netCDF, figures, report
+# ----------------------------------------------------------------------------------------
+
+def _fmt(v, e=None, digits=4) -> str:
+    """'v ± e' with ``digits`` significant digits for v; '-' for NaN."""
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    if not np.isfinite(v):
+        return "–"
+    s = f"{v:.{digits}g}"
+    if e is not None:
+        try:
+            e = float(e)
+        except (TypeError, ValueError):
+            e = math.nan
+        if np.isfinite(e):
+            s += f" ± {e:.2g}"
+    return s
+
+
+def _md_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _nc_attr(v):
+    if v is None:
+        return "none"
+    if isinstance(v, (bool, np.bool_)):
+        return int(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating,)):
+        return float(v)
+    if isinstance(v, (int, float, str)):
+        return v
+    if isinstance(v, np.ndarray):
+        return v
+    return str(v)
+
+
+def _sanitize_attrs(obj):
+    obj.attrs = {k: _nc_attr(v) for k, v in obj.attrs.items()}
+    for name in obj.variables:
+        obj[name].attrs = {k: _nc_attr(v) for k, v in obj[name].attrs.items()}
+    return obj
+
+
+def _status_points(table: xr.Dataset, status: str) -> list[tuple[float, float, int, int]]:
+    """[(T, M, count, n_replicas)] where some replicas have the given status."""
+    key = "n_" + status
+    if key not in table:
+        return []
+    c = table[key].transpose("temperature", "M")
+    n = table["n_replicas"].transpose("temperature", "M")
+    out = []
+    for i, T in enumerate(table["temperature"].values):
+        for j, M in enumerate(table["M"].values):
+            k = int(c.values[i, j])
+            if k > 0:
+                out.append((float(T), float(M), k, int(n.values[i, j])))
+    return out
+
+
+def _to_csv(obj: xr.Dataset, path: str) -> str:
+    df = obj.to_dataframe()
+    df.to_csv(path)
+    return path
+
+
+def analyze(ds: xr.Dataset, out_dir: str | os.PathLike, *, fit_beta: bool = False,
+            T_min: float | None = None, tail_fraction: float = 0.5,
+            figures: bool = True) -> dict[str, str]:
+    """Full analysis of a (possibly partial, possibly dask-backed) sweep.
+
+    One pass over the data computes all replica/time reductions; then writes into
+    ``out_dir`` (created):
+
+    - ``coexistence.csv``: :func:`coexistence_table` flattened over (temperature, M).
+    - ``critical_point.csv``: one row per M and one pooled row ("all"),
+      :func:`estimate_critical_point` with beta fixed at 1/2 and, if ``fit_beta``, free.
+    - ``interface.csv`` and ``interface_fit.csv`` (slab scenes only): :func:`interface_table`
+      and its per-temperature power-law fit.
+    - ``thermal.csv``: :func:`thermal_summary` (if time series are present).
+    - ``derived.nc``: all of the above plus the replica-mean histograms and their peaks, the
+      critical point fits as attributes.
+    - ``phase_diagram.png``, ``density_histograms.png``, ``interface_width.png``,
+      ``surface_tension.png`` (the last two for slab scenes).
+    - ``report.md``: a Markdown page embedding the figures and tables and listing pending,
+      unstable and not-separated points.
+
+    Returns a dict {name: path} of the files written.
+    """
+    out_dir = os.fspath(out_dir)
+    os.makedirs(out_dir, exist_ok=True)
+    paths: dict[str, str] = {}
+    attrs = dict(ds.attrs)
+
+    lazy = [_coexistence_lazy(ds)]
+    has_hist = "density_histogram" in ds
+    lazy.append(_histogram_lazy(ds) if has_hist else None)
+    lazy.append(_interface_lazy(ds))
+    lazy.append(_thermal_lazy(ds, tail_fraction))
+    table, hist, itab, therm = _compute(*lazy)
+    table = _finish_coexistence(table, attrs)
+    hist = _finish_histogram(hist, ds) if hist is not None else None
+    itab = _finish_interface(itab, attrs) if itab is not None else None
+    therm = _finish_thermal(therm) if therm is not None else None
+
+    fits = critical_point_fits(table, T_min=T_min)
+    if fit_beta:
+        fits += critical_point_fits(table, T_min=T_min, fit_beta=True)
+    pooled = [f for f in fits if f.M is None and not f.beta_free]
+    main_fit = pooled[0] if pooled else (fits[0] if fits else None)
+    if main_fit is not None and not main_fit.success:
+        ok = [f for f in fits if f.success and not f.beta_free]
+        main_fit = ok[0] if ok else main_fit
+
+    # --- tables
+    paths["coexistence_csv"] = _to_csv(table, os.path.join(out_dir, "coexistence.csv"))
+    import pandas as pd
+
+    cp_rows = [f.to_dict() for f in fits]
+    cp_path = os.path.join(out_dir, "critical_point.csv")
+    pd.DataFrame(cp_rows).to_csv(cp_path, index=False)
+    paths["critical_point_csv"] = cp_path
+    if itab is not None:
+        main_vars = [v for v in itab.data_vars if set(itab[v].dims) == {"temperature", "M"}]
+        fit_vars = [v for v in itab.data_vars if itab[v].dims == ("temperature",)]
+        paths["interface_csv"] = _to_csv(itab[main_vars], os.path.join(out_dir, "interface.csv"))
+        ifit = itab[fit_vars]
+        df = ifit.to_dataframe()
+        for k in ("width_exponent_pooled", "width_exponent_pooled_err", "width_exponent_theory"):
+            df[k] = itab.attrs.get(k, math.nan)
+        p = os.path.join(out_dir, "interface_fit.csv")
+        df.to_csv(p)
+        paths["interface_fit_csv"] = p
+    if therm is not None:
+        paths["thermal_csv"] = _to_csv(therm, os.path.join(out_dir, "thermal.csv"))
+
+    # --- derived netCDF
+    parts = [table]
+    if hist is not None:
+        peaks = histogram_peaks(hist)
+        parts += [hist, peaks]
+    if itab is not None:
+        parts.append(itab.drop_attrs() if hasattr(itab, "drop_attrs") else itab)
+    if therm is not None:
+        parts.append(therm)
+    derived = xr.merge(parts, combine_attrs="drop_conflicts", compat="override")
+    derived.attrs = {k: attrs[k] for k in PROVENANCE_ATTRS if k in attrs}
+    derived.attrs["title"] = "warpvdw sweep analysis: derived quantities"
+    Tc_ex, rhoc_ex, pc_ex = exact_critical_point()
+    derived.attrs.update(T_c_exact=Tc_ex, rho_c_exact=rhoc_ex, p_c_exact=pc_ex)
+    for f in fits:
+        tag = ("all" if f.M is None else f"M{f.M:g}") + ("_beta_free" if f.beta_free else "")
+        for k in ("T_c", "T_c_err", "rho_c", "rho_c_err", "beta", "beta_err", "chi2_red"):
+            derived.attrs[f"critical_fit_{tag}_{k}"] = float(getattr(f, k))
+        derived.attrs[f"critical_fit_{tag}_success"] = int(f.success)
+    if itab is not None:
+        for k, v in itab.attrs.items():
+            if k.startswith("width_exponent"):
+                derived.attrs[k] = v
+    _sanitize_attrs(derived)
+    nc = os.path.join(out_dir, "derived.nc")
+    derived.to_netcdf(nc)
+    paths["derived_nc"] = nc
+
+    # --- figures
+    figs: dict[str, str] = {}
+    if figures:
+        from . import figures as F
+
+        figs["phase_diagram"] = os.path.join(out_dir, "phase_diagram.png")
+        F.phase_diagram(table, fit=main_fit if (main_fit and main_fit.success) else None,
+                        path=figs["phase_diagram"])
+        if hist is not None:
+            figs["density_histograms"] = os.path.join(out_dir, "density_histograms.png")
+            F.density_histograms(hist, path=figs["density_histograms"])
+        if itab is not None:
+            figs["interface_width"] = os.path.join(out_dir, "interface_width.png")
+            F.interface_width(itab, path=figs["interface_width"])
+            if "surface_tension_sg" in itab:
+                figs["surface_tension"] = os.path.join(out_dir, "surface_tension.png")
+                F.surface_tension(itab, path=figs["surface_tension"])
+        for k, v in figs.items():
+            paths[k + "_png"] = v
+
+    # --- report
+    rp = os.path.join(out_dir, "report.md")
+    with open(rp, "w", encoding="utf-8") as fh:
+        fh.write(_report(ds, table, fits, itab, therm, hist, figs, paths, out_dir))
+    paths["report_md"] = rp
+    return paths
+
+
+def _report(ds, table, fits, itab, therm, hist, figs, paths, out_dir) -> str:
+    L: list[str] = []
+    attrs = ds.attrs
+    Tc_ex, rhoc_ex, pc_ex = exact_critical_point()
+    L.append("# warpvdw sweep analysis\n")
+    L.append(_md_table(["attribute", "value"],
+                       [[k, f"`{attrs.get(k, '–')}`"] for k in PROVENANCE_ATTRS]))
+    dims = ", ".join(f"{k} = {v}" for k, v in ds.sizes.items())
+    L.append(f"\nDimensions: {dims}.\n")
+
+    # status
+    L.append("## Status of the sweep points\n")
+    nrep = int(table["n_replicas"].sum())
+    counts = {"ok": int(table["n_separated"].sum())}
+    for st in ("not_separated", "unstable", "pending"):
+        if "n_" + st in table:
+            counts[st] = int(table["n_" + st].sum())
+    L.append(_md_table(["status", "replicas"],
+                       [[k, f"{v} / {nrep}"] for k, v in counts.items()]))
+    L.append("")
+    complete = "complete" if counts.get("pending", 0) == 0 else "**partial**"
+    L.append(f"The sweep is {complete}.\n")
+    for st, text in (("pending", "Pending (not yet run)"), ("unstable", "Unstable"),
+                     ("not_separated", "Not phase separated")):
+        pts = _status_points(table, st)
+        if pts:
+            L.append(f"{text} points (T, M: replicas):\n")
+            L.append(", ".join(f"(T={T:.4g}, M={M:.4g}: {k}/{n})" for T, M, k, n in pts) + "\n")
+        elif "n_" + st in table:
+            L.append(f"{text}: none.\n")
+
+    # coexistence
+    L.append("## Coexistence densities\n")
+    L.append(f"Means over separated replicas ± standard error (std ddof=1 / sqrt(n)); exact "
+             f"van der Waals binodal from `warpvdw.eos` (T_c = {Tc_ex:.6g}, rho_c = {rhoc_ex:.6g}). "
+             f"Full table: [coexistence.csv](coexistence.csv).\n")
+    rows = []
+    for T in table["temperature"].values:
+        for M in table["M"].values:
+            r = table.sel(temperature=T, M=M)
+            rows.append([_fmt(T), _fmt(M), f"{int(r.n_separated)}/{int(r.n_replicas)}",
+                         _fmt(r.rho_gas, r.rho_gas_se), _fmt(r.rho_gas_exact),
+                         _fmt(r.rho_liquid, r.rho_liquid_se), _fmt(r.rho_liquid_exact),
+                         _fmt(100 * r.rho_gas_rel_error, None, 3),
+                         _fmt(100 * r.rho_liquid_rel_error, None, 3)])
+    L.append(_md_table(["T", "M", "separated", "rho_gas", "exact", "rho_liquid", "exact",
+                        "gas err %", "liquid err %"], rows))
+    L.append("")
+    if "phase_diagram" in figs:
+        L.append("![phase diagram](phase_diagram.png)\n")
+
+    # critical point
+    L.append("## Critical point\n")
+    L.append("Joint weighted fit of the rectilinear diameter (rho_l + rho_g)/2 = rho_c + A (T_c - T) "
+             "and the scaling law rho_l - rho_g = B (T_c - T)^beta "
+             "([critical_point.csv](critical_point.csv)).\n")
+    rows = []
+    for f in fits:
+        rows.append(["all" if f.M is None else _fmt(f.M), "free" if f.beta_free else "fixed",
+                     _fmt(f.T_c, f.T_c_err, 5), _fmt(f.rho_c, f.rho_c_err, 5),
+                     _fmt(f.beta, f.beta_err if f.beta_free else None),
+                     _fmt(f.chi2_red, None, 3), str(f.n_temperatures),
+                     _fmt(f.T_c_deviation_sigma, None, 2), f.message])
+    L.append(_md_table(["M", "beta", "T_c", "rho_c", "beta value", "chi2/dof", "n_T",
+                        "(T_c - exact)/sigma", "note"], rows))
+    L.append(f"\nExact: T_c = {Tc_ex:.6g} (32/27), rho_c = {rhoc_ex:.6g}, p_c = {pc_ex:.6g}.\n")
+    if any(f.success and f.chi2_red > 3 for f in fits):
+        L.append("chi2/dof >> 1: the scatter about the model exceeds the replica errors (the "
+                 "uncertainties above are inflated by sqrt(chi2/dof)). The scaling law is "
+                 "asymptotic (corrections of order (T_c - T)/T_c), so far-from-critical "
+                 "temperatures bias T_c; restrict the range with `T_min` / `--t-min`.\n")
+
+    # histograms
+    if "density_histograms" in figs:
+        L.append("## Density histograms\n")
+        L.append("Replica-mean normalised histograms of per-particle densities (status ok or "
+                 "not_separated). Dotted lines: exact coexistence densities; dashed black: the "
+                 "density floor m W(0, h).\n")
+        L.append("![density histograms](density_histograms.png)\n")
+
+    # interface
+    L.append("## Interface and surface tension\n")
+    if itab is None:
+        L.append("No interface variables in this sweep (not a slab scene); skipped.\n")
+    else:
+        a = itab.attrs
+        L.append(f"Power law w = c M^p: pooled p = {_fmt(a.get('width_exponent_pooled'), a.get('width_exponent_pooled_err'))} "
+                 f"(square-gradient theory p = 1/2). Tables: [interface.csv](interface.csv), "
+                 f"[interface_fit.csv](interface_fit.csv).\n")
+        rows = []
+        for T in itab["temperature"].values:
+            r = itab.sel(temperature=T)
+            rows.append([_fmt(T), _fmt(r.width_exponent, r.width_exponent_err),
+                         str(int(r.width_fit_n_M))])
+        L.append(_md_table(["T", "p", "n_M"], rows))
+        L.append("")
+        rows = []
+        for T in itab["temperature"].values:
+            for M in itab["M"].values:
+                r = itab.sel(temperature=T, M=M)
+                meas = _fmt(r.surface_tension, r.surface_tension_se) if "surface_tension" in itab else "–"
+                rows.append([_fmt(T), _fmt(M), _fmt(r.interface_width, r.interface_width_se),
+                             meas, _fmt(r.surface_tension_sg, r.surface_tension_sg_se)])
+        L.append(_md_table(["T", "M", "width w", "gamma measured", "gamma SG = M Δrho²/(3w)"], rows))
+        L.append("")
+        if "interface_width" in figs:
+            L.append("![interface width](interface_width.png)\n")
+        if "surface_tension" in figs:
+            L.append("![surface tension](surface_tension.png)\n")
+
+    if therm is not None:
+        L.append("## Thermostat and energy\n")
+        rows = []
+        for T in therm["temperature"].values:
+            for M in therm["M"].values:
+                r = therm.sel(temperature=T, M=M)
+                rows.append([_fmt(T), _fmt(M), _fmt(r.mean_temperature_tail, r.mean_temperature_tail_se),
+                             _fmt(100 * r.temperature_rel_deviation, None, 3),
+                             _fmt(r.energy_drift_max, None, 3) if "energy_drift_max" in therm else "–"])
+        L.append(_md_table(["T", "M", "<T> (tail)", "deviation %", "max rel. drift of E - W"], rows))
+        L.append("")
+
+    L.append("## Files\n")
+    for k, v in paths.items():
+        rel = os.path.relpath(v, out_dir)
+        L.append(f"- `{k}`: [{rel}]({rel})")
+    L.append("- `report_md`: [report.md](report.md)")
+    return "\n".join(L) + "\n"
