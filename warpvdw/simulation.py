@@ -251,6 +251,12 @@ class Batch:
         self.u.assign(wp.array(u.reshape(-1), dtype=self.scalar, device=self.device))
         self.integrator.invalidate()
 
+    def set_target_temperature(self, target_temperature) -> None:
+        """Change the thermostat targets ((R,) or scalar, > 0)."""
+        self.target_temperature = _as_replica_array("target_temperature", target_temperature,
+                                                    self.n_replicas, 0.0, True)
+        self._target.assign(wp.array(self.target_temperature, dtype=wp.float64, device=self.device))
+
     def step(self, n_steps: int = 1, callback=None) -> None:
         """Advance ``n_steps`` steps of size ``dt``. ``callback(batch)`` runs after each step."""
         for _ in range(int(n_steps)):

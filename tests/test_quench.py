@@ -1,0 +1,38 @@
+"""A small quench phase-separates: two peaks in the particle-density distribution."""
+
+import numpy as np
+
+from warpvdw.eos import coexistence
+from warpvdw.runner import run_scene
+from warpvdw.scenes import SceneParameters
+
+
+def test_small_quench_develops_two_peaks():
+    """400 particles at mean density 0.6, equilibrated at T = 1.5 and quenched to T = 0.8."""
+    params = SceneParameters(n_particles=400, mean_density=0.6, initial_temperature=1.5,
+                             temperature=0.8, equilibration_steps=100, steps=2000,
+                             sample_every=100, histogram_bins=40, seed=1)
+    ds = run_scene("quench", params, n_replicas=1, device="cpu")
+    assert ds.status.item() == "ok", ds.density_histogram.values
+    exact = coexistence(0.8)
+    floor = float(ds.density_floor)
+    # liquid near the exact binodal; vapour at the resolution floor m W(0, h) (DESIGN.md)
+    assert abs(ds.rho_liquid.item() - exact.rho_liquid) < 0.15
+    assert floor <= ds.rho_gas.item() < floor + 0.15
+    hist = ds.density_histogram.values.ravel()
+    centres = ds.density_bin.values
+    # the mean density itself is now a minimum between the peaks
+    mid = np.argmin(np.abs(centres - 0.6))
+    assert hist[mid] < 0.5 * hist.max()
+    # the thermostat held the target
+    assert abs(ds.mean_temperature.isel(time=-1).item() - 0.8) < 0.01
+
+
+def test_homogeneous_above_critical_point_is_not_separated():
+    """Guard: the coexistence estimate does not invent two peaks in a supercritical fluid."""
+    params = SceneParameters(n_particles=400, mean_density=0.6, initial_temperature=1.5,
+                             temperature=1.5, equilibration_steps=0, steps=300, sample_every=100,
+                             histogram_bins=40, seed=1)
+    ds = run_scene("quench", params, n_replicas=1, device="cpu")
+    assert ds.status.item() == "not_separated"
+    assert np.isnan(ds.rho_liquid.item()) and np.isnan(ds.rho_gas.item())

@@ -1,0 +1,214 @@
+"""The ``warpvdw`` command line.
+
+    warpvdw theory --temperature 0.8
+    warpvdw scene NAME [--set key=value ...] [--replicas R] [--out DIR] [--render] [--device D]
+    warpvdw validate SWEEP.yaml
+    warpvdw run SWEEP.yaml --out DIR [--device D] [--scheduler ADDRESS | --workers N]
+    warpvdw status DIR
+    warpvdw analyze DIR --out REPORT_DIR
+"""
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+
+def _parse_set(pairs: list[str]) -> dict:
+    """``key=value`` pairs; values parsed as YAML scalars (numbers, booleans, lists)."""
+    import yaml
+
+    out = {}
+    for item in pairs:
+        if "=" not in item:
+            raise SystemExit(f"--set: expected key=value, got {item!r}")
+        key, value = item.split("=", 1)
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+def scene_parameters(overrides: dict):
+    """`SceneParameters` from ``--set`` overrides, with errors that name the key."""
+    from .scenes import SceneParameters
+
+    known = {f.name: f for f in dataclasses.fields(SceneParameters)}
+    unknown = sorted(set(overrides) - set(known))
+    if unknown:
+        raise ValueError(f"unknown scene parameter(s) {unknown}; known: {sorted(known)}")
+    try:
+        from .config import validate_scene_parameters
+    except ImportError:  # pragma: no cover - config module not built
+        validate_scene_parameters = None
+    if validate_scene_parameters is not None:
+        return validate_scene_parameters(overrides)
+    return SceneParameters(**overrides)
+
+
+def cmd_theory(args) -> int:
+    from .eos import VanDerWaals, theory_report
+
+    fluid = VanDerWaals(a=args.a, b=args.b, kb=args.kb)
+    for T in args.temperature:
+        print(theory_report(T, fluid))
+    return 0
+
+
+def cmd_scene(args) -> int:
+    from .runner import run_scene
+    from .scenes import SCENES
+
+    if args.name not in SCENES:
+        print(f"error: scene: got {args.name!r}; allowed: {', '.join(SCENES)}", file=sys.stderr)
+        return 2
+    if args.replicas < 1:
+        print(f"error: --replicas: got {args.replicas}; allowed: >= 1", file=sys.stderr)
+        return 2
+    try:
+        params = scene_parameters(_parse_set(args.set))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    observers = []
+    if args.render:
+        from .render import FrameRecorder
+
+        observers.append(FrameRecorder(out / "frames", params))
+    ds = run_scene(args.name, params, n_replicas=args.replicas, device=args.device,
+                   progress=not args.quiet, observers=observers)
+    path = out / f"{args.name}.nc"
+    from .io import write_dataset_atomic
+
+    write_dataset_atomic(ds, path)
+    print(f"wrote {path}")
+    _print_summary(ds)
+    if args.render:
+        from .render import render_scene_outputs
+
+        for p in render_scene_outputs(ds, out, observers[0]):
+            print(f"wrote {p}")
+    return 0
+
+
+def _print_summary(ds) -> None:
+    import numpy as np
+
+    st = ds.status.values.ravel()
+    print(f"replicas: {st.size}, ok: {(st == 'ok').sum()}, not_separated: "
+          f"{(st == 'not_separated').sum()}, unstable: {(st == 'unstable').sum()}")
+    if (st == "ok").any():
+        print(f"rho_liquid = {np.nanmean(ds.rho_liquid.values):.4f}, rho_gas = "
+              f"{np.nanmean(ds.rho_gas.values):.4f} (density floor {float(ds.density_floor):.4f})")
+
+
+def cmd_validate(args) -> int:
+    from .config import ConfigError, load_sweep
+
+    try:
+        cfg = load_sweep(args.sweep)
+    except ConfigError as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
+    print(f"{args.sweep}: ok ({cfg.describe()})")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from .config import ConfigError
+    from .sweep import run_sweep
+
+    try:
+        summary = run_sweep(args.sweep, args.out, device=args.device, scheduler=args.scheduler,
+                            workers=args.workers, progress=not args.quiet)
+    except ConfigError as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
+    print(summary.report())
+    return 0 if summary.ok else 1
+
+
+def cmd_status(args) -> int:
+    from .sweep import sweep_status
+
+    text, complete = sweep_status(args.dir)
+    print(text)
+    return 0 if complete else 1
+
+
+def cmd_analyze(args) -> int:
+    from .analysis import analyze
+    from .sweep import open_sweep
+
+    ds = open_sweep(args.dir)
+    paths = analyze(ds, args.out)
+    for name, p in paths.items():
+        print(f"{name}: {p}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="warpvdw", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("theory", help="exact van der Waals critical point, spinodal and coexistence")
+    p.add_argument("--temperature", "-T", type=float, nargs="+", required=True)
+    p.add_argument("--a", type=float, default=2.0)
+    p.add_argument("--b", type=float, default=0.5)
+    p.add_argument("--kb", type=float, default=1.0)
+    p.set_defaults(func=cmd_theory)
+
+    def device_arg(q):
+        q.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: CUDA if present)")
+
+    p = sub.add_parser("scene", help="run one scene with R replicas")
+    p.add_argument("name")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--replicas", type=int, default=1)
+    p.add_argument("--out", default="out")
+    p.add_argument("--render", action="store_true", help="also write PNG pictures")
+    p.add_argument("--quiet", action="store_true")
+    device_arg(p)
+    p.set_defaults(func=cmd_scene)
+
+    p = sub.add_parser("validate", help="check a sweep file, run nothing")
+    p.add_argument("sweep")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("run", help="run a sweep (resumable)")
+    p.add_argument("sweep")
+    p.add_argument("--out", required=True)
+    p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    p.add_argument("--workers", type=int, default=None, help="start a local Dask cluster of N workers")
+    p.add_argument("--quiet", action="store_true")
+    device_arg(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("status", help="finished, failed and pending batches of a sweep directory")
+    p.add_argument("dir")
+    p.set_defaults(func=cmd_status)
+
+    p = sub.add_parser("analyze", help="coexistence tables, critical point and figures of a sweep")
+    p.add_argument("dir")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_analyze)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "device", None) is not None:
+        from .device import resolve_device
+
+        try:
+            resolve_device(args.device)
+        except ValueError as exc:
+            parser.error(str(exc))
+    return args.func(args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

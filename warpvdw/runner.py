@@ -1,0 +1,176 @@
+"""Run one batch of a scene, a block of (temperature x M x replica) points, into an xarray
+Dataset of the output schema (`warpvdw.schema`).
+
+Measurements beyond the standard ones are *observers*: objects with
+
+    sample(batch, index, time) -> None       called at every time-series sample
+    finish(batch) -> dict                     name -> Measurement, added to the dataset
+
+Scenes get their own observers from `warpvdw.interfaces.observers_for` (slab profile and
+surface tension, droplet pressure jump, quench domain size); callers add more (e.g. the frame
+recorder of `warpvdw.render`).
+"""
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+import xarray as xr
+
+from .diagnostics import coexistence_from_histogram, device_density_histogram, histogram_edges
+from .scenes import SceneParameters, initial_condition, needed_effects
+from .schema import ATTRS, now, provenance
+from .simulation import Batch
+
+
+@dataclass
+class Measurement:
+    """Per-replica values an observer adds to the dataset.
+
+    Attributes:
+        values: (R, *extra) array, replicas in batch order.
+        extra_dims: names of the trailing dimensions.
+        coords: coordinate values of the trailing dimensions, by name.
+        attrs: CF attributes (units, long_name).
+    """
+
+    values: np.ndarray
+    extra_dims: tuple = ()
+    coords: dict = field(default_factory=dict)
+    attrs: dict = field(default_factory=dict)
+
+
+def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_coefficients=None,
+              n_replicas: int = 1, device: str | None = None, progress: bool = False,
+              config: dict | None = None, on_batch=None, observers=()) -> xr.Dataset:
+    """Simulate every (T, M, replica) of the block in one batch and return its dataset.
+
+    Args:
+        scene: a name from `warpvdw.scenes.SCENES`.
+        params: the scene's parameters; ``params.temperature`` and ``params.M`` are used when
+            ``temperatures`` / ``gradient_coefficients`` are not given.
+        temperatures: (nT,) target temperatures.
+        gradient_coefficients: (nM,) values of M.
+        n_replicas: replicas per (T, M) point; replica k has seed ``params.seed + k``.
+        device: Warp device (None: CUDA when present, else CPU).
+        progress: show a step progress bar.
+        config: what to record as the run's configuration (provenance); default the params.
+        on_batch: optional ``callback(batch)`` after the batch is built (tests, checkpoints).
+        observers: extra observers (see the module docstring), after the scene's own.
+    Returns:
+        Dataset over (temperature, M, replica[, density_bin | time]).
+    """
+    started = now()
+    temps = np.atleast_1d(np.asarray(params.temperature if temperatures is None else temperatures, float))
+    Ms = np.atleast_1d(np.asarray(params.M if gradient_coefficients is None else gradient_coefficients, float))
+    nT, nM, nR = len(temps), len(Ms), int(n_replicas)
+    T_rep = np.repeat(temps, nM * nR)
+    M_rep = np.tile(np.repeat(Ms, nR), nT)
+    seeds = np.tile(params.seed + np.arange(nR), nT * nM)
+    ic = initial_condition(scene, params, T_rep, seeds)
+    physics = params.physics()
+    effects = needed_effects(scene, params, M_rep)
+    batch = Batch(ic.positions, ic.velocities, temperature=ic.start_temperature, masses=ic.masses,
+                  box=ic.box, target_temperature=ic.start_temperature, gradient_coefficient=M_rep,
+                  physics=physics, effects=effects, integrator=params.integrator, dt=params.dt,
+                  device=device, precision=params.precision)
+    if on_batch is not None:
+        on_batch(batch)
+    from .interfaces import observers_for
+
+    observers = [*observers_for(scene, params), *observers]
+
+    edges = histogram_edges(params.histogram_bins, 1.0 / physics.b)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    bar = _progress(progress, params.equilibration_steps + params.steps, f"{scene} x{len(T_rep)}")
+    tick = (lambda b: bar.update(1)) if bar is not None else None
+    batch.step(params.equilibration_steps, callback=tick)
+    batch.set_target_temperature(T_rep)
+    batch.time = 0.0
+
+    n_samples = params.steps // params.sample_every + 1
+    window_start = n_samples - max(1, n_samples // 4)
+    series = {k: np.full((len(T_rep), n_samples), np.nan) for k in
+              ("mean_temperature", "kinetic_energy", "internal_energy", "total_energy", "thermostat_work")}
+    times = np.zeros(n_samples)
+    hist_sum = np.zeros((len(T_rep), len(centres)))
+    n_hist = 0
+    for s in range(n_samples):
+        if s > 0:
+            batch.step(params.sample_every, callback=tick)
+        e = batch.energies()
+        st = batch.state()
+        times[s] = batch.time
+        series["mean_temperature"][:, s] = (st["masses"] * st["temperature"]).sum(1) / st["masses"].sum(1)
+        series["kinetic_energy"][:, s] = e["kinetic"]
+        series["internal_energy"][:, s] = e["internal"]
+        series["total_energy"][:, s] = e["total"]
+        series["thermostat_work"][:, s] = e["thermostat_work"]
+        for obs in observers:
+            obs.sample(batch, s, batch.time)
+        if s >= window_start:
+            hist_sum += device_density_histogram(batch.rho, batch.replica, batch.n_replicas, edges)
+            n_hist += 1
+    if bar is not None:
+        bar.close()
+    hist = hist_sum / n_hist
+    rho_gas, rho_liquid, separated = coexistence_from_histogram(hist, centres)
+
+    info = batch.replica_status()
+    unstable = np.array([r["code"] != 0 for r in info])
+    status = np.where(unstable, "unstable", np.where(separated, "ok", "not_separated")).astype(object)
+    rho_gas = np.where(status == "ok", rho_gas, np.nan)
+    rho_liquid = np.where(status == "ok", rho_liquid, np.nan)
+    # an unstable replica's numbers are not results
+    hist[unstable] = np.nan
+    for v in series.values():
+        v[unstable] = np.nan
+
+    shape = (nT, nM, nR)
+    dims = ("temperature", "M", "replica")
+    data = {
+        "density_histogram": (dims + ("density_bin",), hist.reshape(shape + (-1,))),
+        "rho_liquid": (dims, rho_liquid.reshape(shape)),
+        "rho_gas": (dims, rho_gas.reshape(shape)),
+        "status": (dims, status.reshape(shape)),
+        "failure_step": (dims, np.array([-1 if r["step"] is None else r["step"] for r in info]).reshape(shape)),
+        "failure_reason": (dims, np.array([r["reason"] if r["code"] else "" for r in info], dtype=object).reshape(shape)),
+        "seed": (dims, seeds.reshape(shape)),
+        "density_bin_bounds": (("density_bin", "nv"), np.stack([edges[:-1], edges[1:]], axis=1)),
+        "density_floor": ((), physics.density_floor(params.mass)),
+        "dt": ((), params.dt),
+    }
+    for k, v in series.items():
+        data[k] = (dims + ("time",), v.reshape(shape + (-1,)))
+    coords = {"temperature": temps, "M": Ms, "replica": np.arange(nR), "density_bin": centres,
+              "time": times}
+    extra_attrs = {}
+    for obs in observers:
+        for name, m in obs.finish(batch).items():
+            values = np.asarray(m.values, dtype=float if np.asarray(m.values).dtype != object else object)
+            if values.dtype != object:
+                values = values.copy()
+                values[unstable] = np.nan
+            data[name] = (dims + tuple(m.extra_dims), values.reshape(shape + values.shape[1:]))
+            coords.update(m.coords)
+            extra_attrs[name] = m.attrs
+    ds = xr.Dataset(data, coords=coords)
+    for name, attrs in extra_attrs.items():
+        ds[name].attrs.update(attrs)
+    for name, attrs in ATTRS.items():
+        if name in ds.variables:
+            ds[name].attrs.update(attrs)
+    cfg = config if config is not None else {"scene": scene, **dataclasses.asdict(params)}
+    ds.attrs.update(provenance(batch.device, cfg, started))
+    ds.attrs.update(scene=scene, effects=effects.label(), integrator=params.integrator,
+                    precision=params.precision, n_particles=params.n_particles,
+                    box=" ".join(f"{L:.6g}" for L in ic.box))
+    return ds
+
+
+def _progress(enabled: bool, total: int, desc: str):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", leave=False)

@@ -1,0 +1,105 @@
+"""Names, units and provenance of the output datasets (the contract of DESIGN.md).
+
+Coordinates: ``temperature``, ``M``, ``replica``, ``density_bin`` (centres, CF bounds
+``density_bin_bounds``) and ``time``. Per-replica variables over (temperature, M, replica):
+``rho_liquid``, ``rho_gas`` (NaN unless status is "ok"), ``status`` ("ok", "unstable",
+"not_separated", "pending"), ``failure_step``, ``failure_reason``, ``seed``; histograms over
+(..., density_bin); time series over (..., time).
+"""
+
+import datetime as _dt
+import hashlib
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+STATUS_VALUES = ("ok", "unstable", "not_separated", "pending")
+
+UNITS = "reduced (a = 2, b = 0.5, k_b = 1, m = 1)"
+
+ATTRS = {
+    "temperature": dict(long_name="thermostat target temperature", units="reduced temperature k_b T"),
+    "M": dict(long_name="gradient coefficient of the capillary tensor (eq. 3)", units=UNITS),
+    "replica": dict(long_name="replica index within a grid point (seed = base seed + replica)"),
+    "density_bin": dict(long_name="particle mass density (bin centre)", units="mass / volume",
+                        bounds="density_bin_bounds"),
+    "density_bin_bounds": dict(long_name="density bin edges", units="mass / volume"),
+    "time": dict(long_name="simulated time since the start of production", units=UNITS),
+    "density_histogram": dict(long_name="normalised distribution of particle densities "
+                              "(sum of histogram x bin width = 1)", units="volume / mass"),
+    "rho_liquid": dict(long_name="liquid coexistence density (liquid peak of the histogram)",
+                       units="mass / volume"),
+    "rho_gas": dict(long_name="vapour coexistence density (vapour peak of the histogram)",
+                    units="mass / volume"),
+    "status": dict(long_name="replica outcome", flag_meanings=" ".join(STATUS_VALUES)),
+    "failure_step": dict(long_name="step at which an unstable replica was frozen (-1: none)"),
+    "failure_reason": dict(long_name="why an unstable replica was frozen"),
+    "seed": dict(long_name="random seed of the replica's initial condition"),
+    "mean_temperature": dict(long_name="mass-weighted mean particle temperature", units="reduced"),
+    "kinetic_energy": dict(long_name="kinetic energy sum m v^2 / 2", units="reduced energy"),
+    "internal_energy": dict(long_name="internal energy sum m u", units="reduced energy"),
+    "total_energy": dict(long_name="total energy (kinetic + internal + core potential)",
+                         units="reduced energy"),
+    "thermostat_work": dict(long_name="energy added by the thermostat since the start",
+                            units="reduced energy"),
+    "density_floor": dict(long_name="lowest density a particle can have, m W(0, h)",
+                          units="mass / volume"),
+    "dt": dict(long_name="time step", units=UNITS),
+}
+
+
+def config_hash(config: dict) -> str:
+    """SHA-256 (first 16 hex digits) of a canonical JSON rendering of ``config``."""
+    text = json.dumps(config, sort_keys=True, default=_json_default)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _json_default(obj):
+    if isinstance(obj, (np.integer, np.floating)):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (set, tuple)):
+        return list(obj)
+    return str(obj)
+
+
+def git_commit() -> str:
+    """Commit of the warpvdw source tree, or "unknown" outside a git checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
+                             capture_output=True, text=True, timeout=5)
+        if out.returncode == 0:
+            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                                   cwd=Path(__file__).parent, capture_output=True, text=True,
+                                   timeout=5).stdout.strip()
+            return out.stdout.strip() + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return "unknown"
+
+
+def provenance(device: str, config: dict, started: _dt.datetime) -> dict:
+    """Global attributes: package and Warp versions, git commit, config hash, device, times."""
+    import warp as wp
+
+    from . import __version__
+    from .device import device_description
+
+    return {
+        "warpvdw_version": __version__,
+        "git_commit": git_commit(),
+        "warp_version": wp.config.version,
+        "device": device_description(device),
+        "config_hash": config_hash(config),
+        "config": json.dumps(config, sort_keys=True, default=_json_default),
+        "start_time": started.isoformat(timespec="seconds"),
+        "end_time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "Conventions": "CF-1.8",
+    }
+
+
+def now() -> _dt.datetime:
+    return _dt.datetime.now(_dt.timezone.utc)
