@@ -4,6 +4,8 @@ NVIDIA Warp (Charles and Daivis, "Smooth Particle Methods for Vapour Liquid Coex
 import warp as _wp
 
 _wp.config.quiet = True
+# module-load timings are noise for users; warnings and errors still show
+_wp.config.log_level = max(_wp.config.log_level, getattr(_wp, "LOG_WARNING", _wp.config.log_level))
 
 __version__ = "0.1.0"
 

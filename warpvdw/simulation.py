@@ -64,14 +64,15 @@ class Batch:
         dt: time step.
         device: ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or None for the default.
         precision: ``"float32"`` or ``"float64"``.
-        neighbour_mode: ``"groups"`` or ``"zplanes"`` (2D).
+        neighbour_mode: ``"groups"``, ``"zplanes"`` (2D only) or ``"auto"`` (zplanes in 2D,
+            measured 1.4-1.8x faster on an H100 (BENCHMARKS.md); groups in 3D).
     """
 
     def __init__(self, positions, velocities=None, internal_energy=None, *, temperature=None,
                  masses=None, box, target_temperature=1.0, gradient_coefficient=0.0,
                  physics: Physics | None = None, effects: Effects | None = None,
                  integrator: str = "verlet", dt: float = 0.01, device: str | None = None,
-                 precision: str = "float32", neighbour_mode: str = "groups"):
+                 precision: str = "float32", neighbour_mode: str = "auto"):
         self.physics = physics = physics or Physics()
         pos = np.asarray(positions, dtype=float)
         if pos.ndim != 3 or pos.shape[2] != physics.dim:
@@ -107,6 +108,8 @@ class Batch:
         self.dt = float(dt)
         self.step_count = 0
         self.time = 0.0
+        if neighbour_mode == "auto":
+            neighbour_mode = "zplanes" if d == 2 else "groups"
         self.neighbour_mode = neighbour_mode
 
         self.kernels = k = make_rate_kernels(self.effects, d, scalar, neighbour_mode)
