@@ -63,6 +63,27 @@ def time_batch(batch, steps: int, warmup: int) -> float:
     return (time.perf_counter() - t0) / steps
 
 
+def time_baseline(batch, steps: int = 2) -> float:
+    """Seconds per step of the NumPy/cKDTree baseline on the batch's replicas (looped)."""
+    from .baseline import NumpyReplica
+
+    s = batch.state()
+    reps = []
+    for r in range(batch.n_replicas):
+        rep = NumpyReplica(s["positions"][r], s["velocities"][r], s["internal_energy"][r],
+                           s["masses"][r], batch.box, batch.physics, batch.effects,
+                           batch.target_temperature[r], batch.gradient_coefficient[r])
+        rep.dt = batch.dt
+        reps.append(rep)
+    for rep in reps:
+        rep.step()  # first evaluation, like the engine's warm-up
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for rep in reps:
+            rep.step()
+    return (time.perf_counter() - t0) / steps
+
+
 def neighbour_count(batch) -> float:
     """Mean number of neighbours within H of a particle (replica 0)."""
     x = batch.x.numpy()[: batch.n_per_replica].astype(float)[:2048]
@@ -91,9 +112,12 @@ def main(argv=None) -> int:
     parser.add_argument("--effects", nargs="+", choices=list(EFFECT_SETS), default=["full"])
     parser.add_argument("--integrators", nargs="+", choices=["verlet", "rk4"], default=["verlet"])
     parser.add_argument("--precisions", nargs="+", choices=["float32", "float64"], default=["float32"])
-    parser.add_argument("--neighbour-modes", nargs="+", choices=["groups", "zplanes"], default=["groups"])
+    parser.add_argument("--neighbour-modes", nargs="+", choices=["groups", "zplanes"], default=["zplanes"])
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--baseline", action="store_true",
+                        help="also time the NumPy + scipy cKDTree step (warpvdw.baseline), same rows")
+    parser.add_argument("--baseline-max-particles", type=int, default=300_000)
     parser.add_argument("--out", default=None, help="append JSON lines here")
     args = parser.parse_args(argv)
 
@@ -123,6 +147,17 @@ def main(argv=None) -> int:
                         rows.append(row)
                         print(f"{R:>6} x {N:<7} {R * N:>10} {eff:>11} {integ:>6} {prec:>7} {mode:>7} "
                               f"{nb:>7.1f} {1e3 * sec:>9.3f} {R * N / sec:>17.3e}", flush=True)
+                        if (args.baseline and integ == "verlet" and mode == args.neighbour_modes[0]
+                                and prec == args.precisions[0] and R * N <= args.baseline_max_particles):
+                            base_sec = time_baseline(batch, steps=2)
+                            rows.append(dict(row, integrator="verlet", precision="float64",
+                                             neighbour_mode="numpy+cKDTree",
+                                             seconds_per_step=base_sec,
+                                             particle_steps_per_second=R * N / base_sec,
+                                             speedup_of_warp=base_sec / sec))
+                            print(f"{R:>6} x {N:<7} {R * N:>10} {eff:>11} {'verlet':>6} {'float64':>7} "
+                                  f"{'numpy':>7} {nb:>7.1f} {1e3 * base_sec:>9.3f} {R * N / base_sec:>17.3e}"
+                                  f"   (warp is {base_sec / sec:.1f}x faster)", flush=True)
                         del batch
     if args.out:
         with open(args.out, "a") as f:

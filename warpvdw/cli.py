@@ -6,6 +6,9 @@
     warpvdw run SWEEP.yaml --out DIR [--device D] [--scheduler ADDRESS | --workers N]
     warpvdw status DIR
     warpvdw analyze DIR --out REPORT_DIR
+    warpvdw bench [benchmark options]      (python -m warpvdw.bench --help)
+    warpvdw accuracy --out DIR [--quick]   (the accuracy-cost study)
+    warpvdw verify --out DIR [--quick]     (physics validation against the exact theory)
 """
 
 import argparse
@@ -194,10 +197,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir")
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_analyze)
+
+    # listed for --help; main() hands their arguments to the module's own parser
+    for name, text in (("bench", "throughput benchmarks"), ("accuracy", "accuracy-cost study"),
+                       ("verify", "physics validation runs")):
+        sub.add_parser(name, help=f"{text} (see: warpvdw {name} --help)", add_help=False)
     return parser
 
 
+FORWARDED = {"bench": "warpvdw.bench", "accuracy": "warpvdw.accuracy", "verify": "warpvdw.validation"}
+
+
 def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in FORWARDED:
+        # these tools own their options; hand them everything after the subcommand
+        import importlib
+
+        return importlib.import_module(FORWARDED[argv[0]]).main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "device", None) is not None:

@@ -1,0 +1,50 @@
+"""The command line: theory numbers, a small scene run, and clear errors for bad input."""
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from warpvdw.cli import main
+from warpvdw.eos import coexistence, spinodal
+
+
+def test_theory_prints_coexistence_and_spinodal(capsys):
+    assert main(["theory", "--temperature", "0.8"]) == 0
+    out = capsys.readouterr().out
+    c = coexistence(0.8)
+    lo, hi = spinodal(0.8)
+    for value in (c.rho_gas, c.rho_liquid, lo, hi):
+        assert f"{value:.6f}"[:7] in out
+
+
+def test_bad_device_is_an_error_naming_the_flag(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["scene", "quench", "--device", "gpu7"])
+    assert exc.value.code == 2
+    assert "device" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("setting,field", [("temperature=-0.5", "temperature"),
+                                           ("mean_density=2.2", "mean_density"),
+                                           ("n_particles=30", "box"),
+                                           ("viscosity=1", "unknown scene parameter")])
+def test_bad_scene_parameters_are_errors_and_write_nothing(tmp_path, capsys, setting, field):
+    out = tmp_path / "out"
+    assert main(["scene", "quench", "--set", setting, "--out", str(out), "--device", "cpu",
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert field in err
+    assert not out.exists()
+
+
+def test_scene_run_writes_a_dataset(tmp_path):
+    out = tmp_path / "q"
+    code = main(["scene", "quench", "--set", "n_particles=120", "--set", "aspect_ratio=1.0",
+                 "--set", "steps=20", "--set", "sample_every=10", "--set", "equilibration_steps=5",
+                 "--replicas", "2", "--out", str(out), "--device", "cpu", "--quiet"])
+    assert code == 0
+    ds = xr.open_dataset(out / "quench.nc")
+    assert ds.sizes["replica"] == 2 and ds.sizes["time"] == 3
+    assert set(np.unique(ds.status.values)) <= {"ok", "not_separated", "unstable"}
+    assert ds.attrs["device"].startswith("cpu") and ds.attrs["warp_version"]
+    assert ds.temperature.attrs["units"] and ds.density_histogram.attrs["long_name"]
