@@ -106,3 +106,23 @@ def test_off_terms_are_absent_from_generated_code():
         assert len(cpp[name]) < len(cpp_full), name
     # with no tensor term the stresses are scalars, not d x d matrices
     assert make_rate_kernels(Effects(), 2, wp.float32, "groups").stress_t is wp.float32
+
+
+@pytest.mark.parametrize("integrator", ["verlet", "rk4"])
+def test_graph_captured_steps_equal_plain_launches(integrator):
+    """A step recorded once as a graph and replayed gives the same trajectory bit for bit
+    (Warp's CPU device supports capture too, so this runs in CI)."""
+    rng = np.random.default_rng(8)
+    x, v, u = random_configuration(rng, 3, 80, BOX)
+    runs = []
+    for capture in (False, True):
+        b = Batch(x, v, u, box=BOX, target_temperature=0.8, gradient_coefficient=1.0,
+                  physics=PHYSICS, dt=0.02, device="cpu", integrator=integrator,
+                  graph_capture=capture)
+        b.step(12)
+        assert (b._graph is not None) == capture
+        runs.append((b.state(), b.energies()["thermostat_work"], b._step_counter.numpy()[0]))
+    for key in ("positions", "velocities", "internal_energy"):
+        np.testing.assert_array_equal(runs[0][0][key], runs[1][0][key])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    assert runs[0][2] == runs[1][2] == 12

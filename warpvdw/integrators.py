@@ -148,7 +148,7 @@ class RungeKutta4:
         self.acc_x = wp.zeros(n, dtype=batch.vec, device=dev)
         self.acc_v = wp.zeros(n, dtype=batch.vec, device=dev)
         self.acc_u = wp.zeros(n, dtype=batch.scalar, device=dev)
-        self.rates_valid = False
+        self.rates_valid = True  # RK4 keeps no rates between steps: every step can be captured
 
     def step(self, dt: float) -> None:
         b = self.batch

@@ -66,13 +66,16 @@ class Batch:
         precision: ``"float32"`` or ``"float64"``.
         neighbour_mode: ``"groups"``, ``"zplanes"`` (2D only) or ``"auto"`` (zplanes in 2D,
             measured 1.4-1.8x faster on an H100 (BENCHMARKS.md); groups in 3D).
+        graph_capture: record one step as a CUDA graph and replay it (fewer launches; default:
+            on for CUDA devices, off on the CPU). The trajectory is the same either way.
     """
 
     def __init__(self, positions, velocities=None, internal_energy=None, *, temperature=None,
                  masses=None, box, target_temperature=1.0, gradient_coefficient=0.0,
                  physics: Physics | None = None, effects: Effects | None = None,
                  integrator: str = "verlet", dt: float = 0.01, device: str | None = None,
-                 precision: str = "float32", neighbour_mode: str = "auto"):
+                 precision: str = "float32", neighbour_mode: str = "auto",
+                 graph_capture: bool | None = None):
         self.physics = physics = physics or Physics()
         pos = np.asarray(positions, dtype=float)
         if pos.ndim != 3 or pos.shape[2] != physics.dim:
@@ -138,6 +141,10 @@ class Batch:
         self.status = wp.zeros(R, dtype=wp.int32, device=dev)
         self.failed_step = arr(np.full(R, _INT_MAX, dtype=np.int32), wp.int32)
         self._pending = wp.zeros(R, dtype=wp.int32, device=dev)
+        self._step_counter = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.graph_capture = (not wp.get_device(dev).is_cpu) if graph_capture is None else bool(graph_capture)
+        self._graph = None
+        self._graph_dt = None
         self.thermostat_work = wp.zeros(R, dtype=wp.float64, device=dev)
         self._target = arr(self.target_temperature, wp.float64)
         self._M = arr(self.gradient_coefficient, scalar)
@@ -263,14 +270,28 @@ class Batch:
     def step(self, n_steps: int = 1, callback=None) -> None:
         """Advance ``n_steps`` steps of size ``dt``. ``callback(batch)`` runs after each step."""
         for _ in range(int(n_steps)):
-            self.integrator.step(self.dt)
-            if self.effects.thermostat:
-                self._apply_thermostat()
-            self._check_health()
+            if self.graph_capture and self.integrator.rates_valid:
+                if self._graph is None or self._graph_dt != self.dt:
+                    wp.capture_begin(device=self.device)
+                    try:
+                        self._one_step()
+                    finally:
+                        self._graph = wp.capture_end(device=self.device)
+                    self._graph_dt = self.dt
+                wp.capture_launch(self._graph)
+            else:
+                self._one_step()
             self.step_count += 1
             self.time += self.dt
             if callback is not None:
                 callback(self)
+
+    def _one_step(self) -> None:
+        """Every launch of one step; no host synchronisation, so it can be captured as a graph."""
+        self.integrator.step(self.dt)
+        if self.effects.thermostat:
+            self._apply_thermostat()
+        self._check_health()
 
     def _apply_thermostat(self) -> None:
         p, dev = self.physics, self.device
@@ -287,9 +308,9 @@ class Batch:
         wp.launch(self._health, dim=self.n_total,
                   inputs=[self.x, self.v, self.u, self.rho, self.temperature, self.replica,
                           self.status, self.scalar(self.physics.b), self.scalar(self.physics.speed_limit),
-                          self.step_count + 1, self.failed_step, self._pending], device=self.device)
-        wp.launch(self._commit, dim=self.n_replicas, inputs=[self._pending, self.status],
-                  device=self.device)
+                          self._step_counter, self.failed_step, self._pending], device=self.device)
+        wp.launch(self._commit, dim=self.n_replicas,
+                  inputs=[self._pending, self.status, self._step_counter], device=self.device)
 
     # ------------------------------------------------------------------ read back
     def state(self) -> dict[str, np.ndarray]:

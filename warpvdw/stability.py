@@ -25,12 +25,13 @@ def health_kernel(dim: int, scalar):
     def check(x: wp.array(dtype=vec), v: wp.array(dtype=vec), u: wp.array(dtype=scalar),
               rho: wp.array(dtype=scalar), temperature: wp.array(dtype=scalar),
               replica: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
-              b: scalar, speed_limit: scalar, step: int, failed_step: wp.array(dtype=wp.int32),
-              pending: wp.array(dtype=wp.int32)):
+              b: scalar, speed_limit: scalar, step_counter: wp.array(dtype=wp.int32),
+              failed_step: wp.array(dtype=wp.int32), pending: wp.array(dtype=wp.int32)):
         i = wp.tid()
         r = replica[i]
         if status[r] != 0:
             return
+        step = step_counter[0] + 1
         code = int(0)
         vi = v[i]
         finite = wp.isfinite(u[i]) and wp.isfinite(rho[i]) and wp.isfinite(temperature[i])
@@ -49,10 +50,14 @@ def health_kernel(dim: int, scalar):
             wp.atomic_min(failed_step, r, step)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def commit(pending: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32)):
+    def commit(pending: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
+               step_counter: wp.array(dtype=wp.int32)):
         # Separate launch so that every particle of a failing replica is checked in the same step.
+        # The step counter lives on the device so that a captured step graph stays valid.
         r = wp.tid()
         if status[r] == 0 and pending[r] != 0:
             status[r] = pending[r]
+        if r == 0:
+            step_counter[0] = step_counter[0] + 1
 
     return check, commit
