@@ -14,18 +14,15 @@ import functools
 
 import warp as wp
 
+from .neighbours import periodic_functions
+
 INTEGRATORS = ("verlet", "rk4")
 
 
 @functools.lru_cache(maxsize=None)
 def _kernels(dim: int, scalar):
     vec = wp.types.vector(dim, scalar)
-
-    @wp.func
-    def wrap(p: vec, box: vec) -> vec:
-        for a in range(wp.static(dim)):
-            p[a] = p[a] - box[a] * wp.floor(p[a] / box[a])
-        return p
+    _, wrap = periodic_functions(dim, scalar)
 
     @wp.kernel(enable_backward=False, module="unique")
     def verlet_first_half(x: wp.array(dtype=vec), v: wp.array(dtype=vec), u: wp.array(dtype=scalar),

@@ -26,6 +26,27 @@ NEIGHBOUR_MODES = ("groups", "zplanes")
 
 
 @functools.lru_cache(maxsize=None)
+def periodic_functions(dim: int, scalar):
+    """Warp functions of the periodic box: ``min_image(d, box)`` (each component reduced to
+    [-L/2, L/2]) and ``wrap(x, box)`` (each component into [0, L))."""
+    vec = wp.types.vector(dim, scalar)
+
+    @wp.func
+    def min_image(d: vec, box: vec) -> vec:
+        for a in range(wp.static(dim)):
+            d[a] = d[a] - box[a] * wp.round(d[a] / box[a])
+        return d
+
+    @wp.func
+    def wrap(p: vec, box: vec) -> vec:
+        for a in range(wp.static(dim)):
+            p[a] = p[a] - box[a] * wp.floor(p[a] / box[a])
+        return p
+
+    return min_image, wrap
+
+
+@functools.lru_cache(maxsize=None)
 def _grid_coordinate_kernel(dim: int, scalar, zplanes: bool):
     vec = wp.types.vector(dim, scalar)
 
@@ -109,12 +130,7 @@ class NeighbourGrid:
 @functools.lru_cache(maxsize=None)
 def _pair_kernels(dim: int, scalar, grouped: bool):
     vec = wp.types.vector(dim, scalar)
-
-    @wp.func
-    def min_image(d: vec, box: vec) -> vec:
-        for a in range(wp.static(dim)):
-            d[a] = d[a] - box[a] * wp.round(d[a] / box[a])
-        return d
+    min_image, _ = periodic_functions(dim, scalar)
 
     @wp.kernel(enable_backward=False, module="unique")
     def pairs(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float, x: wp.array(dtype=vec),

@@ -24,6 +24,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from .kernels import lucy
+from .neighbours import periodic_functions
 from .params import Effects
 
 # Failure codes of a replica (status array); 0 means running.
@@ -71,11 +72,15 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
     two = scalar(2.0)
     inv_dim = scalar(1.0 / dim)
 
+    min_image, _ = periodic_functions(dim, scalar)
+
     @wp.func
-    def min_image(d: vec, box: vec) -> vec:
-        for a in range(wp.static(dim)):
-            d[a] = d[a] - box[a] * wp.round(d[a] / box[a])
-        return d
+    def pair_lengths(hs: wp.array(dtype=scalar), i: int, j: int, h0: scalar, H0: scalar):
+        # symmetrised ADKE lengths h_ij = (h_i + h_j)/2, H_ij = (H0/h0) h_ij; else fixed
+        if wp.static(adaptive):
+            h_ij = half * (hs[i] + hs[j])
+            return h_ij, h_ij * (H0 / h0)
+        return h0, H0
 
     # ------------------------------------------------------------------ ADKE pilot density
     @wp.kernel(enable_backward=False, module="unique")
@@ -128,8 +133,6 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
         xi = x[i]
         s_h = zero
         s_H = zero
-        h_ij = h0
-        H_ij = H0
         if wp.static(grouped):
             query = wp.hash_grid_query(grid, points[i], qr, r)
         else:
@@ -137,9 +140,7 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
         for j in query:
             d = min_image(xi - x[j], box)
             rr = wp.dot(d, d)
-            if wp.static(adaptive):
-                h_ij = half * (hs[i] + hs[j])
-                H_ij = h_ij * (H0 / h0)
+            h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
             dist = wp.sqrt(rr)
             if rr < h_ij * h_ij:
                 s_h += mass[j] * kernel_w(dist, h_ij)
@@ -185,8 +186,6 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
             G = mat()
             g = vec()
             lap = zero
-            h_ij = h0
-            H_ij = H0
             if wp.static(grouped):
                 query = wp.hash_grid_query(grid, points[i], qr, r)
             else:
@@ -194,9 +193,7 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
             for j in query:
                 d = min_image(xi - x[j], box)
                 rr = wp.dot(d, d)
-                if wp.static(adaptive):
-                    h_ij = half * (hs[i] + hs[j])
-                    H_ij = h_ij * (H0 / h0)
+                h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
                 dist = wp.sqrt(rr)
                 if wp.static(viscosity):
                     if rr < h_ij * h_ij:
@@ -260,8 +257,6 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
         acc = vec()
         du = zero
         phi = zero
-        h_ij = h0
-        H_ij = H0
         if wp.static(cohesion):
             A_Hi = stress_H[i]
         if wp.static(grouped):
@@ -273,9 +268,7 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
                 continue
             d = min_image(xi - x[j], box)
             rr = wp.dot(d, d)
-            if wp.static(adaptive):
-                h_ij = half * (hs[i] + hs[j])
-                H_ij = h_ij * (H0 / h0)
+            h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
             dist = wp.sqrt(rr)
             m_j = mass[j]
             vij = vi - v[j]

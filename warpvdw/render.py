@@ -33,7 +33,7 @@ import warp as wp
 
 from .device import resolve_device
 from .kernels import lucy
-from .neighbours import NeighbourGrid
+from .neighbours import NeighbourGrid, periodic_functions
 
 __all__ = ["pixel_grid", "pixel_centres", "DensityRenderer", "render_density_field",
            "render_batch_density", "density_image", "histogram_on_phase_diagram",
@@ -87,12 +87,7 @@ def _field_kernel(dim: int, scalar, variable_h: bool):
     vec = wp.types.vector(dim, scalar)
     kernel_w, _ = lucy(dim, scalar)
     half = scalar(0.5)
-
-    @wp.func
-    def min_image(d: vec, box: vec) -> vec:
-        for a in range(wp.static(dim)):
-            d[a] = d[a] - box[a] * wp.round(d[a] / box[a])
-        return d
+    min_image, _ = periodic_functions(dim, scalar)
 
     @wp.kernel(enable_backward=False, module="unique")
     def density_field(grid: wp.uint64, qr: float, x: wp.array(dtype=vec),
