@@ -99,9 +99,8 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
         if s > 0:
             batch.step(params.sample_every, callback=tick)
         e = batch.energies()
-        st = batch.state()
         times[s] = batch.time
-        series["mean_temperature"][:, s] = (st["masses"] * st["temperature"]).sum(1) / st["masses"].sum(1)
+        series["mean_temperature"][:, s] = e["mean_temperature"]
         series["kinetic_energy"][:, s] = e["kinetic"]
         series["internal_energy"][:, s] = e["internal"]
         series["total_energy"][:, s] = e["total"]

@@ -16,6 +16,8 @@ Typical use::
 """
 
 
+import functools
+
 import numpy as np
 import warp as wp
 
@@ -145,6 +147,7 @@ class Batch:
         self.graph_capture = (not wp.get_device(dev).is_cpu) if graph_capture is None else bool(graph_capture)
         self._graph = None
         self._graph_dt = None
+        self._speed2 = None
         self.thermostat_work = wp.zeros(R, dtype=wp.float64, device=dev)
         self._target = arr(self.target_temperature, wp.float64)
         self._M = arr(self.gradient_coefficient, scalar)
@@ -351,18 +354,22 @@ class Batch:
                                                      device=self.device)).numpy()
 
     def energies(self) -> dict[str, np.ndarray]:
-        """Per-replica energies (R,) float64 at the current state: kinetic sum m v^2/2,
-        internal sum m u, core (anti-clumping potential Phi, from the latest rate evaluation),
-        total = kinetic + internal + core, and thermostat_work (energy added so far)."""
-        R, N, d = self.n_replicas, self.n_per_replica, self.dim
-        m = self.mass.numpy().reshape(R, N).astype(float)
-        v = self.v.numpy().reshape(R, N, d).astype(float)
-        u = self.u.numpy().reshape(R, N).astype(float)
-        kinetic = 0.5 * np.sum(m[..., None] * v * v, axis=(1, 2))
-        internal = np.sum(m * u, axis=1)
+        """Per-replica energies (R,) float64 at the current state, summed on the device:
+        kinetic sum m v^2/2, internal sum m u, core (anti-clumping potential Phi, from the latest
+        rate evaluation), total = kinetic + internal + core, thermostat_work (energy added so
+        far) and mean_temperature (mass-weighted, from the latest rate evaluation)."""
+        if self._speed2 is None:
+            self._speed2 = wp.zeros(self.n_total, dtype=self.scalar, device=self.device)
+        wp.launch(_half_speed_squared_kernel(self.dim, self.scalar), dim=self.n_total,
+                  inputs=[self.v, self._speed2], device=self.device)
+        out = wp.zeros(self.n_replicas, dtype=wp.float64, device=self.device)
+        kinetic = self._sum(self._speed2, out, self.mass).numpy().copy()
+        internal = self._sum(self.u, out, self.mass).numpy().copy()
+        mean_T = self._sum(self.temperature, out, self.mass).numpy() / self._total_mass.numpy()
         core = self._core_energy()
         return {"kinetic": kinetic, "internal": internal, "core": core,
-                "total": kinetic + internal + core, "thermostat_work": self.thermostat_work.numpy().copy()}
+                "total": kinetic + internal + core, "thermostat_work": self.thermostat_work.numpy().copy(),
+                "mean_temperature": mean_T}
 
     def replica_status(self) -> list[dict]:
         """One dict per replica: code, reason and the step of the first failure (None if ok)."""
@@ -377,15 +384,23 @@ class Batch:
         return self.status.numpy() == 0
 
 
-_SCALE_KERNEL = None
-
-
+@functools.lru_cache(maxsize=None)
 def _scale_kernel():
-    global _SCALE_KERNEL
-    if _SCALE_KERNEL is None:
-        @wp.kernel(enable_backward=False, module="unique")
-        def scale(a: wp.array(dtype=wp.float64), factor: wp.float64):
-            r = wp.tid()
-            a[r] = a[r] * factor
-        _SCALE_KERNEL = scale
-    return _SCALE_KERNEL
+    @wp.kernel(enable_backward=False, module="unique")
+    def scale(a: wp.array(dtype=wp.float64), factor: wp.float64):
+        r = wp.tid()
+        a[r] = a[r] * factor
+
+    return scale
+
+
+@functools.lru_cache(maxsize=None)
+def _half_speed_squared_kernel(dim: int, scalar):
+    vec = wp.types.vector(dim, scalar)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def half_speed_squared(v: wp.array(dtype=vec), out: wp.array(dtype=scalar)):
+        i = wp.tid()
+        out[i] = scalar(0.5) * wp.dot(v[i], v[i])
+
+    return half_speed_squared
