@@ -29,6 +29,9 @@ def write_dataset_atomic(ds: xr.Dataset, path) -> Path:
         _encodable(ds).to_netcdf(tmp, engine="netcdf4")
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o644 & ~umask)  # mkstemp makes 0600; results are shared (cluster filesystems)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

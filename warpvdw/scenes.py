@@ -11,7 +11,8 @@ explicitly.
 - ``droplet``: a liquid disc (sphere in 3D) in vapour.
 - ``bubble``: a vapour disc in liquid.
 
-Phase-separated scenes start from the exact coexistence densities at ``temperature``
+Phase-separated scenes start from the exact coexistence densities at ``temperature`` (at or
+above T_c, where there is none, every scene starts homogeneous at ``mean_density``)
 (`warpvdw.eos.coexistence`); the vapour density is raised to what the particle resolution can
 represent (at least ``vapour_floor_factor`` x the density floor m W(0, h), see DESIGN.md).
 """
@@ -242,10 +243,12 @@ def initial_condition(scene: str, params: SceneParameters, temperatures, seeds) 
     n_replicas = len(seeds)
     temps = np.broadcast_to(np.asarray(temperatures, dtype=float), (n_replicas,))
     positions = []
+    critical = VanDerWaals().critical_temperature
     for k in range(n_replicas):
         rng = np.random.default_rng(int(seeds[k]))
         p = params.replace(temperature=float(temps[k]))
-        if scene == "quench":
+        if scene == "quench" or temps[k] >= critical:
+            # above T_c there is no coexistence to start from: a homogeneous fluid
             pts = _lattice(params.n_particles, np.zeros_like(box), box, rng)
         elif scene == "slab":
             width = params.slab_fraction * box[0]

@@ -1,0 +1,38 @@
+# gradient_M.yaml: interface width against the gradient coefficient M (paper
+# fig. 6): a planar liquid slab at T = 0.8 for M = 1, 8 and 21. Square-gradient
+# theory gives a width growing as sqrt(M) and a surface tension
+# ~ M drho^2 / (3 w).
+#
+#   warpvdw run sweeps/gradient_M.yaml --out runs/gradient_M
+#   warpvdw analyze runs/gradient_M --out runs/gradient_M/report   # interface.csv, interface_width.png
+#
+# Units are reduced: a = 2, b = 0.5, k_b = 1: T_c = 32/27 ~ 1.185.
+
+description: slab interface width and surface tension vs M at T = 0.8
+
+scene:
+  name: slab                # liquid slab between vapour, interfaces normal to x
+  n_particles: 1600
+  mean_density: 0.6         # sets the box size: 103 x 25.8 here
+  aspect_ratio: 4.0         # long in x: room for two interfaces of width up to ~ 10
+                            # (every box length must be >= 2H)
+  slab_fraction: 0.4        # share of the box length filled by liquid at the start
+  h: 2.5
+  H: 5.0
+  eta: 0.1
+  conductivity: 2.0
+  vapour_floor_factor: 1.1  # vapour starts at >= 1.1 x the density floor m W(0, h)
+  seed: 0
+
+temperatures: 0.8           # a single number is a one-value axis
+M: [1.0, 8.0, 21.0]         # all M > 0: one compiled effect set, batched together
+replicas: 8
+
+equilibration_steps: 200    # the slab starts at coexistence densities: short settle
+steps: 10000
+sample_every: 100
+integrator: verlet
+dt: 0.05
+precision: float32
+
+device: auto
