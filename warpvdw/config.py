@@ -780,6 +780,20 @@ def load_sweep(path) -> SweepConfig:
     return parse_sweep(text, source=str(path), path=str(p))
 
 
+def scene_parameter_problems(values: dict, chk: "_Checker | None" = None) -> list[str]:
+    """Range problems of a complete set of scene parameter values (all `SceneParameters`
+    fields, defaults filled), each as 'key: got value; allowed: ...'. The one place these
+    ranges are defined: `SceneParameters` itself calls it on construction."""
+    chk = chk or _Checker()
+    chk.number(("temperature",), values["temperature"], gt=0)
+    chk.number(("M",), values["M"], ge=0)
+    _check_run_values(values, chk)
+    _check_scene_values(values, chk, (), None,
+                        [values["temperature"]] if _is_num(values["temperature"]) else None,
+                        [values["M"]] if _is_num(values["M"]) else None)
+    return chk.problems
+
+
 def validate_scene_parameters(overrides: dict) -> SceneParameters:
     """`SceneParameters` from ``key -> value`` overrides (``warpvdw scene --set k=v``), with the
     same type and range checks as a sweep's ``scene:`` section plus the run keys (temperature,
@@ -796,12 +810,7 @@ def validate_scene_parameters(overrides: dict) -> SceneParameters:
     chk = _Checker(bad)
     given = {k: v for k, v in overrides.items() if k in _SCENE_TYPES and chk.valid((k,))}
     values = _merged_scene_values(given)
-    chk.number(("temperature",), values["temperature"], gt=0)
-    chk.number(("M",), values["M"], ge=0)
-    _check_run_values(values, chk)
-    _check_scene_values(values, chk, (), None, [values["temperature"]] if _is_num(values["temperature"]) else None,
-                        [values["M"]] if _is_num(values["M"]) else None)
-    problems += chk.problems
+    problems += scene_parameter_problems(values, chk)
     if problems:
         raise ConfigError(problems, source)
     box = values.get("box")

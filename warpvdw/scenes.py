@@ -92,58 +92,12 @@ class SceneParameters:
     effects: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        errors = self.problems()
-        if errors:
-            raise ValueError("invalid scene parameters:\n  " + "\n  ".join(errors))
+        # the ranges live in warpvdw.config, shared with sweep-file validation
+        from .config import ConfigError, scene_parameter_problems
 
-    def problems(self) -> list[str]:
-        """Every out-of-range field, each as 'name: got value; allowed: range'."""
-        errors = []
-
-        def need(ok, name, allowed):
-            if not ok:
-                errors.append(f"{name}: got {getattr(self, name)!r}; allowed: {allowed}")
-
-        def number(name):
-            v = getattr(self, name)
-            return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-        def integer(name):
-            return isinstance(getattr(self, name), int) and not isinstance(getattr(self, name), bool)
-
-        b = 0.5
-        for name in ("temperature", "initial_temperature", "mass", "h", "H", "dt", "mean_density",
-                     "aspect_ratio"):
-            need(number(name) and getattr(self, name) > 0, name, "a finite number > 0")
-        for name in ("M", "eta", "eta_v", "conductivity", "alpha", "beta", "core_strength",
-                     "core_radius"):
-            need(number(name) and getattr(self, name) >= 0, name, "a finite number >= 0")
-        for name in ("n_particles", "steps", "sample_every", "histogram_bins"):
-            need(integer(name) and getattr(self, name) >= 1, name, "an integer >= 1")
-        need(integer("equilibration_steps") and self.equilibration_steps >= 0, "equilibration_steps",
-             "an integer >= 0")
-        need(integer("seed") and self.seed >= 0, "seed", "an integer >= 0")
-        need(self.dim in (2, 3), "dim", "2 or 3")
-        need(self.integrator in ("verlet", "rk4"), "integrator", "'verlet' or 'rk4'")
-        need(self.precision in ("float32", "float64"), "precision", "'float32' or 'float64'")
-        if number("mean_density"):
-            need(self.mean_density * b < 1, "mean_density", f"rho b < 1, i.e. < {1 / b:g}")
-        if number("slab_fraction"):
-            need(0 < self.slab_fraction < 1, "slab_fraction", "0 < slab_fraction < 1")
-        if errors:
-            return errors
-        need(self.H >= self.h, "H", f">= h = {self.h}")
-        need(self.sample_every <= self.steps, "sample_every", f"<= steps = {self.steps}")
-        if self.box is not None:
-            need(len(self.box) == self.dim and all(L > 0 for L in self.box), "box",
-                 f"{self.dim} lengths > 0")
-        if not errors:
-            box = self.box_lengths()
-            reach = max(self.h, self.H) * (2.0 if self.adaptive_h else 1.0)
-            need(bool(np.all(box >= 2 * reach)), "box",
-                 f"every box length >= 2 x the longest support radius = {2 * reach:g} (box "
-                 f"{', '.join(f'{L:.3g}' for L in box)} from n_particles, mean_density, aspect_ratio)")
-        return errors
+        problems = scene_parameter_problems(dataclasses.asdict(self))
+        if problems:
+            raise ConfigError(problems, "scene parameters")
 
     def replace(self, **changes) -> "SceneParameters":
         return dataclasses.replace(self, **changes)
