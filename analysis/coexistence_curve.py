@@ -6,9 +6,9 @@ Usage::
     python analysis/coexistence_curve.py SWEEP_DIR_OR_NC --out REPORT_DIR [--fit-beta]
         [--t-min T] [--chunks replica=4,temperature=1]
 
-SWEEP_DIR_OR_NC is a sweep output directory (all ``*.nc`` files in it, combined by
-coordinates; ``warpvdw.sweep.open_sweep`` is used instead when it exists) or one netCDF
-file.  The dataset is opened lazily (dask) and only replica/time reductions are computed, so
+SWEEP_DIR_OR_NC is a sweep output directory of ``warpvdw run`` (opened with
+``warpvdw.sweep.open_sweep``, which knows the full grid from the manifest, so pending points
+show), any other directory of ``*.nc`` files (combined by coordinates), or one netCDF file.  The dataset is opened lazily (dask) and only replica/time reductions are computed, so
 sweeps larger than memory and partial sweeps work.  Writes the files of
 ``warpvdw.analysis.analyze`` (CSV tables, derived.nc, PNG figures, report.md) to REPORT_DIR
 and prints their paths.
@@ -48,11 +48,9 @@ def open_dataset(path: str, chunks=None) -> xr.Dataset:
     """Open a sweep directory or netCDF file lazily (dask-backed)."""
     chunks = chunks or {}
     if os.path.isdir(path):
-        try:
-            from warpvdw.sweep import open_sweep  # type: ignore
-        except ImportError:
-            open_sweep = None
-        if open_sweep is not None:
+        if os.path.exists(os.path.join(path, "manifest.json")):
+            from warpvdw.sweep import open_sweep
+
             return open_sweep(path)
         files = sorted(glob.glob(os.path.join(path, "*.nc")))
         if not files:

@@ -5,7 +5,7 @@ Both advance only replicas whose status is 0 (running) and wrap positions into [
 
 - `VelocityVerlet` (second order, one rate evaluation a step): kick-drift-kick with the
   velocity- and energy-dependent rates taken at a predicted (v, u); rates are cached between
-  steps, so the cache is part of the state (see `Batch.checkpoint`).
+  steps, so the cache is part of the state (see `warpvdw.checkpoint`).
 - `RungeKutta4` (fourth order, the paper's, four evaluations a step).
 """
 
