@@ -201,7 +201,7 @@ class SweepFile(_Strict):
     steps: int = SceneParameters.steps
     sample_every: int = SceneParameters.sample_every
     integrator: Literal["verlet", "rk4"] = SceneParameters.integrator  # type: ignore[assignment]
-    dt: float = SceneParameters.dt
+    dt: Union[float, Literal["auto"]] = SceneParameters.dt
     precision: Literal["float32", "float64"] = SceneParameters.precision  # type: ignore[assignment]
     device: Optional[str] = None
     batch_size: Optional[int] = None
@@ -575,7 +575,8 @@ def _check_run_values(v: dict, chk: _Checker, prefix: tuple = ()) -> None:
         elif v["steps"] % se:
             chk.warnings.append(f"{format_path(loc('steps'))} = {v['steps']} is not a multiple of "
                                 f"sample_every = {se}: the last {v['steps'] % se} steps are not run")
-    chk.number(loc("dt"), v["dt"], gt=0, allowed="a finite number > 0")
+    if v["dt"] != "auto":
+        chk.number(loc("dt"), v["dt"], gt=0, allowed="a finite number > 0 or 'auto'")
     for key, allowed in (("integrator", ("verlet", "rk4")), ("precision", ("float32", "float64"))):
         if chk.valid(loc(key)) and v[key] not in allowed:
             chk.add(loc(key), v[key], " or ".join(repr(a) for a in allowed))

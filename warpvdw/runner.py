@@ -21,6 +21,7 @@ from .diagnostics import coexistence_from_histogram, device_density_histogram, h
 from .scenes import SceneParameters, initial_condition, needed_effects
 from .schema import ATTRS, now, provenance
 from .simulation import Batch
+from .timestep import apply_time_step, time_step_for_scene
 
 
 @dataclass
@@ -70,10 +71,18 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     ic = initial_condition(scene, params, T_rep, seeds)
     physics = params.physics()
     effects = needed_effects(scene, params, M_rep)
+    if params.dt == "auto":
+        # from this block's configuration alone (a sweep resolves it once for its whole grid)
+        time_step = time_step_for_scene(scene, params, temps, Ms)
+        dt = time_step.dt
+    else:
+        time_step, dt = None, params.dt
     batch = Batch(ic.positions, ic.velocities, temperature=ic.start_temperature, masses=ic.masses,
                   box=ic.box, target_temperature=ic.start_temperature, gradient_coefficient=M_rep,
-                  physics=physics, effects=effects, integrator=params.integrator, dt=params.dt,
+                  physics=physics, effects=effects, integrator=params.integrator, dt=dt,
                   device=device, precision=params.precision)
+    if time_step is None:  # a fixed step: warn at start-up when it exceeds a stability limit
+        time_step = apply_time_step(batch, dt, targets=T_rep)
     if on_batch is not None:
         on_batch(batch)
     from .interfaces import observers_for
@@ -137,7 +146,7 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
         "seed": (dims, seeds.reshape(shape)),
         "density_bin_bounds": (("density_bin", "nv"), np.stack([edges[:-1], edges[1:]], axis=1)),
         "density_floor": ((), physics.density_floor(params.mass)),
-        "dt": ((), params.dt),
+        "dt": ((), batch.dt),
     }
     for k, v in series.items():
         data[k] = (dims + ("time",), v.reshape(shape + (-1,)))
@@ -161,6 +170,8 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
             ds[name].attrs.update(attrs)
     cfg = config if config is not None else {"scene": scene, **dataclasses.asdict(params)}
     ds.attrs.update(provenance(batch.device, cfg, started))
+    ds.attrs.update(dt_rule=("auto: " if params.dt == "auto" else "fixed; recommended ")
+                    + time_step.describe(), dt_limiting_effect=time_step.limiting)
     ds.attrs.update(scene=scene, effects=effects.label(), integrator=params.integrator,
                     precision=params.precision, n_particles=params.n_particles,
                     box=" ".join(f"{L:.6g}" for L in ic.box))

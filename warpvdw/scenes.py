@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -48,7 +49,9 @@ class SceneParameters:
         eta, eta_v, conductivity, alpha, beta, core_strength, core_radius, adaptive_h:
             see `warpvdw.params.Physics`.
         initial_temperature: quench start temperature (equilibrated above T_c).
-        integrator: "verlet" or "rk4"; dt: time step; precision: "float32" or "float64".
+        integrator: "verlet" or "rk4"; dt: time step, or "auto" for the step chosen from the
+            stability limits of every active effect (`warpvdw.timestep`); precision:
+            "float32" or "float64".
         equilibration_steps: steps before sampling (for the quench: at initial_temperature).
         steps: production steps after equilibration.
         sample_every: steps between time-series samples.
@@ -80,7 +83,7 @@ class SceneParameters:
     adaptive_h: bool = False
     initial_temperature: float = 1.5
     integrator: str = "verlet"
-    dt: float = 0.05
+    dt: float | Literal["auto"] = 0.05
     precision: str = "float32"
     equilibration_steps: int = 100
     steps: int = 2000

@@ -26,6 +26,7 @@ so a run killed at any moment loses at most the batches in flight.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as _dt
 import json
 import math
@@ -684,6 +685,18 @@ def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus)
 
 # --------------------------------------------------------------------------- run / status
 
+def resolve_time_step(cfg: SweepConfig) -> SweepConfig:
+    """Replace ``dt: auto`` by the step `warpvdw.timestep.time_step_for_scene` chooses for the
+    whole grid (from the configuration alone, on the CPU, so it is the same on every rerun and
+    a replica's step never depends on its batch); a fixed dt is returned unchanged."""
+    if cfg.params.dt != "auto":
+        return cfg
+    from .timestep import time_step_for_scene
+
+    ts = time_step_for_scene(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms)
+    return dataclasses.replace(cfg, params=cfg.params.replace(dt=float(ts.dt)))
+
+
 def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | None = None,
               workers: int | None = None, progress: bool = True) -> Summary:
     """Run (or resume) a sweep into ``out_dir``.
@@ -709,7 +722,7 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
             locked directory, an unreachable scheduler or a device that is not there.
     """
     t0 = time.monotonic()
-    cfg = load_sweep(sweep_path)
+    cfg = resolve_time_step(load_sweep(sweep_path))
     out = Path(out_dir)
     if scheduler is not None and workers is not None:
         raise SweepError(["--scheduler and --workers: give one (an existing cluster or a local one)"])
