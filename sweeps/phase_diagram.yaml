@@ -51,10 +51,13 @@ M: [0.0, 1.0, 4.0]
 replicas: 16                # per (T, M): error bars from the replica spread
 
 equilibration_steps: 500
-steps: 20000                # t = 1000: long enough to coarsen into slabs
-sample_every: 200           # the density histogram averages the last quarter
+steps: 40000                # t = 1000: long enough to coarsen into slabs
+sample_every: 400           # the density histogram averages the last quarter
 integrator: verlet
-dt: 0.05
+dt: 0.025                   # measured on an H100 (2026-12-13): at dt 0.05 every T = 0.5
+                            # replica of this resolution (m = 0.25) froze near step 530;
+                            # at 0.025 all 700 steps of that test ran clean. `dt: auto`
+                            # picks 0.0475 here: too close (docs/stability.md).
 precision: float32
 
 device: auto

@@ -29,7 +29,8 @@ def _snapshot(batch):
     out = {k: s[k] for k in ("positions", "velocities", "internal_energy", "density", "temperature")}
     out.update(thermostat_work=e["thermostat_work"], status=batch.status.numpy(),
                failed_step=batch.failed_step.numpy(), dvdt=batch.dvdt.numpy(), dudt=batch.dudt.numpy())
-    out.update(step_count=np.array(batch.step_count), time=np.array(batch.time))
+    out.update(step_count=np.array(batch.step_count), time=np.array(batch.time),
+               device_step_counter=batch._step_counter.numpy())
     return out
 
 
@@ -112,3 +113,17 @@ def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
         save_checkpoint(a, path)
     assert path.read_bytes() == before
     assert os.listdir(tmp_path) == ["c.npz"]
+
+
+def test_failure_step_after_a_reload_counts_from_the_checkpoint(tmp_path):
+    """A replica frozen after a reload reports the step of the whole run, not of the reload."""
+    first = _batch("verlet")
+    first.step(7)
+    resumed = load_checkpoint(save_checkpoint(first, tmp_path / "c.npz"), device="cpu")
+    u = resumed.state()["internal_energy"]
+    u[1, 5] = np.nan
+    resumed.set_state(internal_energy=u)
+    resumed.step(2)
+    info = resumed.replica_status()
+    assert info[1]["code"] != 0 and info[1]["step"] == 8
+    assert info[0]["code"] == 0

@@ -155,6 +155,8 @@ def load_checkpoint(path, device: str | None = None):
                              f"{target.numpy().shape}")
         target.assign(wp.array(value, dtype=target.dtype, device=batch.device))
     batch.step_count = int(meta["step_count"])
+    # the device-side counter numbers failure steps (and is what a captured step graph reads)
+    batch._step_counter.assign(np.array([batch.step_count], dtype=np.int32))
     batch.time = time
     if meta["integrator"] == "verlet":
         batch.integrator.rates_valid = bool(meta["rates_valid"])
