@@ -654,21 +654,31 @@ def _interface_lazy(ds: xr.Dataset) -> xr.Dataset | None:
                                      "M (rho_l - rho_g)^2 / (3 w) from the measured profile, "
                                      "replica mean")
     out["surface_tension_sg_se"] = _set(se, gunits, "standard error of surface_tension_sg")
-    if "surface_tension" in ds:
-        vs = valid & np.isfinite(ds["surface_tension"])
+    # surface_tension: the mechanical (Kirkwood-Buff pair-virial) tension, which includes the
+    # non-local pull of the cohesive kernel H; surface_tension_field: the tension of the SPH
+    # pressure-tensor field, closer to the square-gradient (M) part alone
+    for name, what in (("surface_tension", "measured (pair-virial, Kirkwood-Buff) surface tension"),
+                       ("surface_tension_field", "surface tension of the SPH pressure-tensor field")):
+        if name not in ds:
+            continue
+        vs = valid & np.isfinite(ds[name])
         ns = vs.sum(r)
-        m, se = _mean_se(ds["surface_tension"].where(vs), ns, r)
-        out["surface_tension"] = _set(m, gunits, "mean measured surface tension")
-        out["surface_tension_se"] = _set(se, gunits, "standard error of the mean surface tension")
-        out["n_surface_tension"] = _set(ns.astype("int64"), "1",
-                                        "number of replicas with a surface tension")
+        m, se = _mean_se(ds[name].where(vs), ns, r)
+        out[name] = _set(m, gunits, f"mean {what}")
+        out[name + "_se"] = _set(se, gunits, f"standard error of the mean {what}")
+        out["n_" + name] = _set(ns.astype("int64"), "1", f"number of replicas with a {name}")
     return xr.Dataset(out)
 
 
 def _finish_interface(it: xr.Dataset, ds_attrs: dict, fit: bool = True) -> xr.Dataset:
     if "surface_tension" in it:
         it["surface_tension_ratio"] = _set(it["surface_tension"] / it["surface_tension_sg"], "1",
-                                           "measured / square-gradient surface tension")
+                                           "measured (pair-virial) / square-gradient surface "
+                                           "tension; > 1 by the non-local cohesive part")
+    if "surface_tension_field" in it:
+        it["surface_tension_field_ratio"] = _set(
+            it["surface_tension_field"] / it["surface_tension_sg"], "1",
+            "SPH-field / square-gradient surface tension")
     it.attrs = {k: ds_attrs[k] for k in PROVENANCE_ATTRS if k in ds_attrs}
     it.attrs["title"] = "warpvdw interface table (square-gradient theory comparison)"
     if fit:
@@ -1199,10 +1209,17 @@ def _report(ds, table, fits, itab, therm, hist, figs, paths, out_dir) -> str:
             for M in itab["M"].values:
                 r = itab.sel(temperature=T, M=M)
                 meas = _fmt(r.surface_tension, r.surface_tension_se) if "surface_tension" in itab else "–"
+                field = (_fmt(r.surface_tension_field, r.surface_tension_field_se)
+                         if "surface_tension_field" in itab else "–")
                 rows.append([_fmt(T), _fmt(M), _fmt(r.interface_width, r.interface_width_se),
-                             meas, _fmt(r.surface_tension_sg, r.surface_tension_sg_se)])
-        L.append(_md_table(["T", "M", "width w", "gamma measured", "gamma SG = M Δrho²/(3w)"], rows))
+                             meas, field, _fmt(r.surface_tension_sg, r.surface_tension_sg_se)])
+        L.append(_md_table(["T", "M", "width w", "gamma (pair virial)", "gamma (SPH field)",
+                            "gamma SG = M Δrho²/(3w)"], rows))
         L.append("")
+        L.append("The pair-virial (Kirkwood-Buff) tension includes the non-local pull of the "
+                 "cohesive kernel H, which the square-gradient expression (the M term alone) "
+                 "leaves out, so the two are not expected to agree; the SPH-field tension is the "
+                 "closer comparison for the M dependence (docs/validation.md).\n")
         if "interface_width" in figs:
             L.append("![interface width](interface_width.png)\n")
         if "surface_tension" in figs:
