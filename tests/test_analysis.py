@@ -444,3 +444,17 @@ def test_analyze_bulk_scene_and_bytes_status(tmp_path):
     paths = A.analyze(ds, tmp_path, figures=False)
     assert "interface_csv" not in paths and "interface_width_png" not in paths
     assert "not a slab scene" in open(paths["report_md"]).read()
+
+
+def test_field_tension_reported_beside_the_virial_tension():
+    """A sweep with both tensions: each is averaged on its own, and the virial one's excess over
+    square-gradient theory shows in its ratio while the field one's ratio stays near 1."""
+    ds, truth = make_sweep(temperatures=(0.8,), Ms=(1, 8), n_rep=6, seed=4)
+    field = ds["surface_tension"].copy()
+    ds["surface_tension_field"] = field
+    ds["surface_tension"] = 4.0 * field  # the non-local cohesive part, as measured in validation
+    it = A.interface_table(ds)
+    np.testing.assert_allclose(it.surface_tension_field.values,
+                               field.mean("replica").values, rtol=1e-12)
+    np.testing.assert_allclose(it.surface_tension_ratio.values, 4.0, atol=0.1)
+    np.testing.assert_allclose(it.surface_tension_field_ratio.values, 1.0, atol=0.03)
