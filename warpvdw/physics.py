@@ -242,7 +242,7 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
                hs: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
                temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
                stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
-               alpha: scalar, beta: scalar, conductivity: scalar,
+               a: scalar, alpha: scalar, beta: scalar, conductivity: scalar,
                core_strength: scalar, core_radius: scalar,
                dvdt: wp.array(dtype=vec), dudt: wp.array(dtype=scalar),
                core_energy: wp.array(dtype=scalar)):
@@ -257,7 +257,8 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
         acc = vec()
         du = zero
         phi = zero
-        if wp.static(cohesion):
+        cohesive_pair = -two * a
+        if wp.static(cohesion and tensor):
             A_Hi = stress_H[i]
         if wp.static(grouped):
             query = wp.hash_grid_query(grid, points[i], qr, r)
@@ -293,7 +294,11 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
             if wp.static(cohesion):
                 if rr < H_ij * H_ij:
                     grad_W = -kernel_f(dist, H_ij) * d
-                    B = A_Hi + stress_H[j]
+                    if wp.static(tensor):
+                        B = A_Hi + stress_H[j]
+                    else:
+                        # isotropic: P^H / rhobar^2 = -a for every particle, no gather needed
+                        B = cohesive_pair
                     acc -= m_j * (B * grad_W)
                     du += half * m_j * pair_work(B, vij, grad_W)
             if wp.static(core):

@@ -219,7 +219,7 @@ class Batch:
         wp.launch(k.forces, dim=n,
                   inputs=[*g, qr, x, v, self.replica, self.status, self.mass, self.box_vec, h0, H0,
                           self.hs, self.rho, self.temperature, self.sound_speed, self.stress_h,
-                          self.stress_H, s(p.alpha), s(p.beta), s(p.conductivity),
+                          self.stress_H, s(p.a), s(p.alpha), s(p.beta), s(p.conductivity),
                           s(p.core_strength), s(p.core_radius), self.dvdt, self.dudt,
                           self.core_energy], device=dev)
 
