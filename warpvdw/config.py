@@ -18,6 +18,7 @@ replicas, and how to run it (steps, time step, integrator, device, batching, clu
     precision: float32          # float32 | float64
     device: auto                # auto | cpu | cuda | cuda:N
     batch_size: 64              # optional: most replicas per batch (default: fits the device)
+    checkpoint_every: 10        # optional: checkpoint each batch every 10 samples (0: never)
     cluster:                    # optional: run on Dask
       scheduler: tcp://host:8786    # or n_workers: 4 for a local cluster
 
@@ -205,6 +206,7 @@ class SweepFile(_Strict):
     precision: Literal["float32", "float64"] = SceneParameters.precision  # type: ignore[assignment]
     device: Optional[str] = None
     batch_size: Optional[int] = None
+    checkpoint_every: int = 0
     cluster: Optional[ClusterSection] = None
 
 
@@ -607,6 +609,8 @@ class SweepConfig:
             first grid values; each batch sets its own).
         device: requested device ("cpu", "cuda", "cuda:N") or None for auto.
         batch_size: most replicas (T x M x replica points) per batch, or None: fit the device.
+        checkpoint_every: checkpoint a running batch every this many samples (0: never); a
+            killed run resumes each unfinished batch from its last checkpoint.
         cluster: `Cluster` or None.
         description: free text from the file.
         text: the sweep file's text, as read.
@@ -621,6 +625,7 @@ class SweepConfig:
     params: SceneParameters
     device: str | None = None
     batch_size: int | None = None
+    checkpoint_every: int = 0
     cluster: Cluster | None = None
     description: str = ""
     text: str = ""
@@ -648,7 +653,7 @@ class SweepConfig:
 
     def identity(self) -> dict:
         """What makes two sweeps the same sweep: scene, parameters, grid, package version.
-        Execution settings (device, batch_size, cluster) are not part of it."""
+        Execution settings (device, batch_size, checkpoint_every, cluster) are not part of it."""
         from . import __version__
 
         return {"format": 1, "scene": self.scene, "parameters": self.parameter_dict(),
@@ -730,6 +735,8 @@ def parse_sweep(text: str, source: str = "sweep", path: str | None = None) -> Sw
     _check_scene_values(values, chk, ("scene",), scene_name, temps, Ms)
     if "batch_size" in data and data["batch_size"] is not None:
         chk.number(("batch_size",), data["batch_size"], ge=1, integer=True)
+    if "checkpoint_every" in data and data["checkpoint_every"] is not None:
+        chk.number(("checkpoint_every",), data["checkpoint_every"], ge=0, integer=True)
     dev = data.get("device")
     if dev is not None and chk.valid(("device",)) and not _DEVICE_PATTERN.match(dev):
         chk.add(("device",), dev, "'auto', 'cpu', 'cuda' or 'cuda:N'")
@@ -758,6 +765,7 @@ def parse_sweep(text: str, source: str = "sweep", path: str | None = None) -> Sw
     return SweepConfig(scene=model.scene.name, temperatures=tuple(temps), Ms=tuple(Ms),
                        replicas=model.replicas, params=params, device=device,
                        batch_size=model.batch_size, cluster=cluster,
+                       checkpoint_every=model.checkpoint_every,
                        description=model.description, text=text, path=path,
                        warnings=tuple(chk.warnings))
 

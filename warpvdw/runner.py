@@ -12,7 +12,11 @@ recorder of `warpvdw.render`).
 """
 
 import dataclasses
+import os
+import pickle
+import tempfile
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import xarray as xr
@@ -41,9 +45,54 @@ class Measurement:
     attrs: dict = field(default_factory=dict)
 
 
+class RunCheckpoint:
+    """Checkpoint of a `run_scene` in progress, at a sample boundary: ``PATH.npz`` holds the
+    batch (`warpvdw.checkpoint`), ``PATH.run.pkl`` the runner's loop state (next sample,
+    time series, histogram sums, the observers). Both are written atomically, batch first, so a
+    readable loop state always belongs to a complete batch file of the same sample."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.batch_path = self.path.with_name(self.path.name + ".npz")
+        self.state_path = self.path.with_name(self.path.name + ".run.pkl")
+
+    def exists(self) -> bool:
+        return self.state_path.exists() and self.batch_path.exists()
+
+    def save(self, batch, state: dict) -> None:
+        from .checkpoint import save_checkpoint
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        payload = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)  # fails before writing
+        save_checkpoint(batch, self.batch_path)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.state_path.name}.", dir=self.path.parent)
+        with os.fdopen(fd, "wb") as f:
+            f.write(payload)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.state_path)
+
+    def load(self, device):
+        from .checkpoint import load_checkpoint
+
+        with open(self.state_path, "rb") as f:
+            state = pickle.load(f)
+        batch = load_checkpoint(self.batch_path, device=device)
+        if batch.step_count != state["step_count"]:
+            raise RuntimeError(f"{self.path}: batch checkpoint (step {batch.step_count}) and run "
+                               f"state (step {state['step_count']}) disagree")
+        return batch, state
+
+    def remove(self) -> None:
+        for p in (self.state_path, self.batch_path):
+            if p.exists():
+                p.unlink()
+
+
 def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_coefficients=None,
               n_replicas: int = 1, device: str | None = None, progress: bool = False,
-              config: dict | None = None, on_batch=None, observers=()) -> xr.Dataset:
+              config: dict | None = None, on_batch=None, observers=(), checkpoint=None,
+              checkpoint_every: int = 0) -> xr.Dataset:
     """Simulate every (T, M, replica) of the block in one batch and return its dataset.
 
     Args:
@@ -56,8 +105,14 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
         device: Warp device (None: CUDA when present, else CPU).
         progress: show a step progress bar.
         config: what to record as the run's configuration (provenance); default the params.
-        on_batch: optional ``callback(batch)`` after the batch is built (tests, checkpoints).
+        on_batch: optional ``callback(batch)`` once the batch is built, before equilibration
+            (or once it is restored from a checkpoint).
         observers: extra observers (see the module docstring), after the scene's own.
+        checkpoint: path stem of a `RunCheckpoint`. If one exists there, the run resumes from
+            it (same trajectory as an uninterrupted run on the same device); it is written every
+            ``checkpoint_every`` samples and removed when the run is done. Observers must be
+            picklable (the frame recorder is not).
+        checkpoint_every: samples between checkpoints (0: none written).
     Returns:
         Dataset over (temperature, M, replica[, density_bin | time]).
     """
@@ -71,40 +126,53 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     ic = initial_condition(scene, params, T_rep, seeds)
     physics = params.physics()
     effects = needed_effects(scene, params, M_rep)
-    if params.dt == "auto":
-        # from this block's configuration alone (a sweep resolves it once for its whole grid)
-        time_step = time_step_for_scene(scene, params, temps, Ms)
-        dt = time_step.dt
-    else:
-        time_step, dt = None, params.dt
-    batch = Batch(ic.positions, ic.velocities, temperature=ic.start_temperature, masses=ic.masses,
-                  box=ic.box, target_temperature=ic.start_temperature, gradient_coefficient=M_rep,
-                  physics=physics, effects=effects, integrator=params.integrator, dt=dt,
-                  device=device, precision=params.precision)
-    if time_step is None:  # a fixed step: warn at start-up when it exceeds a stability limit
-        time_step = apply_time_step(batch, dt, targets=T_rep)
-    if on_batch is not None:
-        on_batch(batch)
     from .interfaces import observers_for
 
     observers = [*observers_for(scene, params), *observers]
-
     edges = histogram_edges(params.histogram_bins, 1.0 / physics.b)
     centres = 0.5 * (edges[1:] + edges[:-1])
-    bar = _progress(progress, params.equilibration_steps + params.steps, f"{scene} x{len(T_rep)}")
-    tick = (lambda b: bar.update(1)) if bar is not None else None
-    batch.step(params.equilibration_steps, callback=tick)
-    batch.set_target_temperature(T_rep)
-    batch.time = 0.0
-
     n_samples = params.steps // params.sample_every + 1
     window_start = n_samples - max(1, n_samples // 4)
-    series = {k: np.full((len(T_rep), n_samples), np.nan) for k in
-              ("mean_temperature", "kinetic_energy", "internal_energy", "total_energy", "thermostat_work")}
-    times = np.zeros(n_samples)
-    hist_sum = np.zeros((len(T_rep), len(centres)))
-    n_hist = 0
-    for s in range(n_samples):
+    ckpt = RunCheckpoint(checkpoint) if checkpoint is not None else None
+    bar = _progress(progress, params.equilibration_steps + params.steps, f"{scene} x{len(T_rep)}")
+    tick = (lambda b: bar.update(1)) if bar is not None else None
+
+    if ckpt is not None and ckpt.exists():
+        batch, loop = ckpt.load(device)
+        for obs, saved in zip(observers, loop.pop("observers")):
+            obs.__dict__.update(saved.__dict__)  # keep the caller's observer objects
+        time_step, started = loop["time_step"], loop["started"]
+        if bar is not None:
+            bar.update(batch.step_count)
+        if on_batch is not None:
+            on_batch(batch)
+    else:
+        if params.dt == "auto":
+            # from this block's configuration alone (a sweep resolves it once for its whole grid)
+            time_step = time_step_for_scene(scene, params, temps, Ms)
+            dt = time_step.dt
+        else:
+            time_step, dt = None, params.dt
+        batch = Batch(ic.positions, ic.velocities, temperature=ic.start_temperature,
+                      masses=ic.masses, box=ic.box, target_temperature=ic.start_temperature,
+                      gradient_coefficient=M_rep, physics=physics, effects=effects,
+                      integrator=params.integrator, dt=dt, device=device,
+                      precision=params.precision)
+        if time_step is None:  # a fixed step: warn at start-up when it exceeds a stability limit
+            time_step = apply_time_step(batch, dt, targets=T_rep)
+        if on_batch is not None:
+            on_batch(batch)
+        batch.step(params.equilibration_steps, callback=tick)
+        batch.set_target_temperature(T_rep)
+        batch.time = 0.0
+        loop = dict(next_sample=0, started=started, time_step=time_step, n_hist=0,
+                    times=np.zeros(n_samples),
+                    hist_sum=np.zeros((len(T_rep), len(centres))),
+                    series={k: np.full((len(T_rep), n_samples), np.nan) for k in
+                            ("mean_temperature", "kinetic_energy", "internal_energy",
+                             "total_energy", "thermostat_work")})
+    series, times, hist_sum = loop["series"], loop["times"], loop["hist_sum"]
+    for s in range(loop["next_sample"], n_samples):
         if s > 0:
             batch.step(params.sample_every, callback=tick)
         e = batch.energies()
@@ -118,10 +186,14 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
             obs.sample(batch, s, batch.time)
         if s >= window_start:
             hist_sum += device_density_histogram(batch.rho, batch.replica, batch.n_replicas, edges)
-            n_hist += 1
+            loop["n_hist"] += 1
+        if ckpt is not None and checkpoint_every and (s + 1) % checkpoint_every == 0 \
+                and s + 1 < n_samples:
+            loop["next_sample"] = s + 1
+            ckpt.save(batch, {**loop, "observers": observers, "step_count": batch.step_count})
     if bar is not None:
         bar.close()
-    hist = hist_sum / n_hist
+    hist = hist_sum / loop["n_hist"]
     rho_gas, rho_liquid, separated = coexistence_from_histogram(hist, centres)
 
     info = batch.replica_status()
@@ -175,6 +247,8 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     ds.attrs.update(scene=scene, effects=effects.label(), integrator=params.integrator,
                     precision=params.precision, n_particles=params.n_particles,
                     box=" ".join(f"{L:.6g}" for L in ic.box))
+    if ckpt is not None:
+        ckpt.remove()
     return ds
 
 

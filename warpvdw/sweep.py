@@ -251,9 +251,11 @@ def run_batch(cfg: SweepConfig, spec: BatchSpec, out_dir, device: str | None = N
     t0 = time.monotonic()
     params = batch_parameters(cfg, spec)
     config = batch_config(cfg, spec.temperatures, spec.Ms, spec.replica_start, spec.replica_stop)
+    checkpoint = (Path(out_dir) / "checkpoints" / spec.batch_id) if cfg.checkpoint_every else None
     ds = _runner.run_scene(cfg.scene, params, temperatures=list(spec.temperatures),
                            gradient_coefficients=list(spec.Ms), n_replicas=spec.n_replicas,
-                           device=device, progress=progress, config=config)
+                           device=device, progress=progress, config=config,
+                           checkpoint=checkpoint, checkpoint_every=cfg.checkpoint_every)
     shape = (len(spec.temperatures), len(spec.Ms), spec.n_replicas)
     got = tuple(ds.sizes.get(d, 0) for d in GRID_DIMS)
     if got != shape:

@@ -1,0 +1,118 @@
+"""A scene run killed mid-way resumes from its last checkpoint to the same dataset."""
+
+import numpy as np
+import pytest
+
+from warpvdw import runner
+from warpvdw.runner import run_scene
+from warpvdw.scenes import SceneParameters
+
+PARAMS = SceneParameters(n_particles=150, aspect_ratio=1.2, equilibration_steps=5, steps=60,
+                         sample_every=10)
+RESULT_VARS = ("density_histogram", "rho_liquid", "rho_gas", "mean_temperature", "total_energy",
+               "thermostat_work", "interface_width", "surface_tension", "density_profile")
+
+
+class Killed(Exception):
+    pass
+
+
+def _compare(a, b):
+    for name in RESULT_VARS:
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    assert (a.status.values == b.status.values).all()
+
+
+def test_killed_scene_resumes_from_checkpoint_to_the_same_dataset(tmp_path, monkeypatch):
+    straight = run_scene("slab", PARAMS, n_replicas=2, device="cpu")
+    stem = tmp_path / "ckpt" / "slab"
+
+    real_save = runner.RunCheckpoint.save
+    calls = {"n": 0}
+
+    def save_then_die(self, batch, state):
+        real_save(self, batch, state)
+        calls["n"] += 1
+        if calls["n"] == 2:  # killed right after the second checkpoint (sample 4 of 7)
+            raise Killed
+
+    monkeypatch.setattr(runner.RunCheckpoint, "save", save_then_die)
+    with pytest.raises(Killed):
+        run_scene("slab", PARAMS, n_replicas=2, device="cpu", checkpoint=stem, checkpoint_every=2)
+    assert runner.RunCheckpoint(stem).exists()
+    monkeypatch.setattr(runner.RunCheckpoint, "save", real_save)
+
+    resumed = run_scene("slab", PARAMS, n_replicas=2, device="cpu", checkpoint=stem,
+                        checkpoint_every=2)
+    _compare(straight, resumed)
+    assert not runner.RunCheckpoint(stem).exists()  # removed once done
+
+
+def test_resume_really_starts_from_the_checkpoint(tmp_path, monkeypatch):
+    """Guard: the resumed run takes fewer steps than a fresh one (it did not start over)."""
+    stem = tmp_path / "slab"
+    real_save = runner.RunCheckpoint.save
+
+    def save_then_die(self, batch, state):
+        real_save(self, batch, state)
+        raise Killed
+
+    monkeypatch.setattr(runner.RunCheckpoint, "save", save_then_die)
+    with pytest.raises(Killed):
+        run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=stem, checkpoint_every=3)
+    monkeypatch.setattr(runner.RunCheckpoint, "save", real_save)
+    steps = []
+    run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=stem, checkpoint_every=3,
+              on_batch=lambda b: steps.append(b.step_count))
+    assert steps == [PARAMS.equilibration_steps + 2 * PARAMS.sample_every]
+
+
+SWEEP = """
+scene:
+  name: quench
+  n_particles: 120
+  aspect_ratio: 1.0
+temperatures: [0.8]
+M: [1.0]
+replicas: 2
+equilibration_steps: 5
+steps: 40
+sample_every: 10
+checkpoint_every: 2
+"""
+
+
+def test_sweep_batch_resumes_from_its_checkpoint(tmp_path, monkeypatch):
+    from warpvdw.sweep import open_sweep, run_sweep
+
+    path = tmp_path / "s.yaml"
+    path.write_text(SWEEP)
+    run_sweep(path, tmp_path / "straight", device="cpu", progress=False)
+
+    real_save = runner.RunCheckpoint.save
+
+    def save_then_die(self, batch, state):
+        real_save(self, batch, state)
+        raise Killed
+
+    monkeypatch.setattr(runner.RunCheckpoint, "save", save_then_die)
+    first = run_sweep(path, tmp_path / "killed", device="cpu", progress=False)
+    assert not first.ok  # the batch died after its first checkpoint
+    assert list((tmp_path / "killed" / "checkpoints").glob("*.run.pkl"))
+    monkeypatch.setattr(runner.RunCheckpoint, "save", real_save)
+    steps = []
+    real_load = runner.RunCheckpoint.load
+
+    def load_and_note(self, device):
+        batch, state = real_load(self, device)
+        steps.append(batch.step_count)
+        return batch, state
+
+    monkeypatch.setattr(runner.RunCheckpoint, "load", load_and_note)
+    second = run_sweep(path, tmp_path / "killed", device="cpu", progress=False)
+    assert second.ok and steps == [5 + 10]  # resumed at sample 2, not from scratch
+    a = open_sweep(tmp_path / "straight").load()
+    b = open_sweep(tmp_path / "killed").load()
+    for name in ("density_histogram", "mean_temperature", "total_energy", "domain_size"):
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    assert not list((tmp_path / "killed" / "checkpoints").glob("*"))
