@@ -27,12 +27,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import warp as wp
+
+from .io import atomic_path
 
 FORMAT = "warpvdw-checkpoint"
 VERSION = 1
@@ -82,17 +82,8 @@ def save_checkpoint(batch, path) -> Path:
     arrays["host_target_temperature"] = np.asarray(batch.target_temperature, dtype=np.float64)
     arrays["host_gradient_coefficient"] = np.asarray(batch.gradient_coefficient, dtype=np.float64)
     arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays)
     return path
 
 

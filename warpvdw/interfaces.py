@@ -67,6 +67,8 @@ import numpy as np
 from scipy.optimize import curve_fit
 from scipy.spatial import cKDTree
 
+from .kernels import lucy_normalisation
+
 __all__ = [
     "observers_for",
     "SlabObserver",
@@ -105,27 +107,19 @@ def _require_2d(dim: int, what: str) -> None:
 
 
 # ----------------------------------------------------------------------------- kernel
-def _c_d(dim: int) -> float:
-    if dim == 2:
-        return 5.0 / math.pi
-    if dim == 3:
-        return 105.0 / (16.0 * math.pi)
-    raise ValueError(f"dim: got {dim!r}; allowed: 2 or 3")
-
-
 def lucy_w(r, h, dim: int = 2):
     """Lucy kernel W(r, h) (NumPy, broadcasting; h may be an array)."""
     r = np.asarray(r, float)
     q = r / h
     s = np.clip(1.0 - q, 0.0, None)
-    return _c_d(dim) / np.asarray(h, float) ** dim * (1.0 + 3.0 * q) * s ** 3
+    return lucy_normalisation(dim) / np.asarray(h, float) ** dim * (1.0 + 3.0 * q) * s ** 3
 
 
 def lucy_f(r, h, dim: int = 2):
     """F(r, h) = -(1/r) dW/dr = 12 C_d (1 - q)^2 / h^(d+2) for q < 1, else 0."""
     q = np.asarray(r, float) / h
     s = np.clip(1.0 - q, 0.0, None)
-    return 12.0 * _c_d(dim) / np.asarray(h, float) ** (dim + 2) * s * s
+    return 12.0 * lucy_normalisation(dim) / np.asarray(h, float) ** (dim + 2) * s * s
 
 
 @functools.lru_cache(maxsize=32)

@@ -1,5 +1,6 @@
 """Writing datasets safely: a file that exists under its final name is complete."""
 
+import contextlib
 import os
 import tempfile
 from pathlib import Path
@@ -17,24 +18,32 @@ def _encodable(ds: xr.Dataset) -> xr.Dataset:
     return ds
 
 
-def write_dataset_atomic(ds: xr.Dataset, path) -> Path:
-    """Write ``ds`` to netCDF at ``path`` via a temporary file in the same directory and an
-    atomic rename, so a reader never sees a partial file under the final name, and an existing
-    file is replaced only by a complete one."""
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path in ``path``'s directory; when the block succeeds, the file is
+    synced, given shared permissions (0644 less the umask; mkstemp makes 0600) and renamed onto
+    ``path`` atomically. On any error the temporary file is removed and ``path`` is untouched."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
-        _encodable(ds).to_netcdf(tmp, engine="netcdf4")
+        yield Path(tmp)
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(tmp, 0o644 & ~umask)  # mkstemp makes 0600; results are shared (cluster filesystems)
+        os.chmod(tmp, 0o644 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
-    return path
+
+
+def write_dataset_atomic(ds: xr.Dataset, path) -> Path:
+    """Write ``ds`` to netCDF at ``path`` via `atomic_path`, so a reader never sees a partial
+    file under the final name, and an existing file is replaced only by a complete one."""
+    with atomic_path(path) as tmp:
+        _encodable(ds).to_netcdf(tmp, engine="netcdf4")
+    return Path(path)

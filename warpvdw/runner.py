@@ -12,9 +12,7 @@ recorder of `warpvdw.render`).
 """
 
 import dataclasses
-import os
 import pickle
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,6 +20,7 @@ import numpy as np
 import xarray as xr
 
 from .diagnostics import coexistence_from_histogram, device_density_histogram, histogram_edges
+from .io import atomic_path
 from .scenes import SceneParameters, initial_condition, needed_effects
 from .schema import ATTRS, now, provenance
 from .simulation import Batch
@@ -65,12 +64,8 @@ class RunCheckpoint:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         payload = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)  # fails before writing
         save_checkpoint(batch, self.batch_path)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.state_path.name}.", dir=self.path.parent)
-        with os.fdopen(fd, "wb") as f:
-            f.write(payload)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, self.state_path)
+        with atomic_path(self.state_path) as tmp:
+            tmp.write_bytes(payload)
 
     def load(self, device):
         from .checkpoint import load_checkpoint
