@@ -118,7 +118,6 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     T_rep = np.repeat(temps, nM * nR)
     M_rep = np.tile(np.repeat(Ms, nR), nT)
     seeds = np.tile(params.seed + np.arange(nR), nT * nM)
-    ic = initial_condition(scene, params, T_rep, seeds)
     physics = params.physics()
     effects = needed_effects(scene, params, M_rep)
     from .interfaces import observers_for
@@ -148,6 +147,7 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
             dt = time_step.dt
         else:
             time_step, dt = None, params.dt
+        ic = initial_condition(scene, params, T_rep, seeds)
         batch = Batch(ic.positions, ic.velocities, temperature=ic.start_temperature,
                       masses=ic.masses, box=ic.box, target_temperature=ic.start_temperature,
                       gradient_coefficient=M_rep, physics=physics, effects=effects,
@@ -241,7 +241,7 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
                     + time_step.describe(), dt_limiting_effect=time_step.limiting)
     ds.attrs.update(scene=scene, effects=effects.label(), integrator=params.integrator,
                     precision=params.precision, n_particles=params.n_particles,
-                    box=" ".join(f"{L:.6g}" for L in ic.box))
+                    box=" ".join(f"{L:.6g}" for L in batch.box))
     if ckpt is not None:
         ckpt.remove()
     return ds
