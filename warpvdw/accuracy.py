@@ -531,12 +531,9 @@ def write_csv(rows: list[dict], path) -> None:
 
 
 def _fmt(x, sem=None, digits=3) -> str:
-    if x is None or not np.isfinite(x):
-        return "—"
-    s = f"{x:.{digits}g}"
-    if sem is not None and np.isfinite(sem):
-        s += f" ± {sem:.2g}"
-    return s
+    from .analysis import format_estimate
+
+    return format_estimate(x, sem, digits, missing="—")
 
 
 def metric_table(rows: list[dict], metric: str) -> str:

@@ -912,14 +912,15 @@ def _finish_thermal(th: xr.Dataset) -> xr.Dataset:
 # 4. analyze: tables, derived netCDF, figures, report
 # ----------------------------------------------------------------------------------------
 
-def _fmt(v, e=None, digits=4) -> str:
-    """'v ± e' with ``digits`` significant digits for v; '-' for NaN."""
+def format_estimate(v, e=None, digits: int = 4, missing: str = "–") -> str:
+    """'v ± e' with ``digits`` significant digits for v and 2 for e; ``missing`` for NaN/None.
+    Shared by the analysis, validation and accuracy reports."""
     try:
         v = float(v)
     except (TypeError, ValueError):
-        return str(v)
+        return str(v) if v is not None else missing
     if not np.isfinite(v):
-        return "–"
+        return missing
     s = f"{v:.{digits}g}"
     if e is not None:
         try:
@@ -929,6 +930,9 @@ def _fmt(v, e=None, digits=4) -> str:
         if np.isfinite(e):
             s += f" ± {e:.2g}"
     return s
+
+
+_fmt = format_estimate
 
 
 def _md_table(header: list[str], rows: list[list[str]]) -> str:

@@ -204,16 +204,12 @@ def summarize_droplet(ds, gamma_slab: dict) -> dict:
 
 # ----------------------------------------------------------------------------- report
 def _fmt(d, digits=4) -> str:
+    """A {"mean", "se"} dict or a number as 'mean ± se'."""
+    from .analysis import format_estimate
+
     if isinstance(d, dict):
-        m, se = d.get("mean", math.nan), d.get("se", math.nan)
-    else:
-        m, se = d, math.nan
-    if m is None or not np.isfinite(m):
-        return "nan"
-    s = f"{m:.{digits}g}"
-    if se is not None and np.isfinite(se):
-        s += f" ± {se:.2g}"
-    return s
+        return format_estimate(d.get("mean", math.nan), d.get("se", math.nan), digits, "nan")
+    return format_estimate(d, None, digits, "nan")
 
 
 def _pct(x) -> str:
