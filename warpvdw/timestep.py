@@ -257,16 +257,12 @@ def _conduction_bound_kernel(dim: int, scalar, grouped: bool, adaptive: bool):
     import warp as wp
 
     from .kernels import lucy
+    from .neighbours import periodic_functions
 
     vec = wp.types.vector(dim, scalar)
     _, kernel_f = lucy(dim, scalar)
     half = scalar(0.5)
-
-    @wp.func
-    def min_image(d: vec, box: vec) -> vec:
-        for a in range(wp.static(dim)):
-            d[a] = d[a] - box[a] * wp.round(d[a] / box[a])
-        return d
+    min_image, _ = periodic_functions(dim, scalar)
 
     @wp.kernel(enable_backward=False, module="unique")
     def bound(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
