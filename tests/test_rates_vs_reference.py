@@ -27,6 +27,13 @@ CASES = {
                      dict(capillary=True, viscosity=True, artificial_viscosity=True,
                           conduction=True, anti_clumping=True, adaptive_h=True),
                      ("grad_rhobar", "lap_rhobar", "velocity_gradient")),
+    # every term that keeps the long-range stress isotropic: the cohesive force is summed in
+    # the density pass and the force pass searches only within h (Effects.cohesion_in_density_pass)
+    "isotropic": (dict(COEFFICIENTS), dict(artificial_viscosity=True, conduction=True,
+                                            anti_clumping=True), ()),
+    "isotropic_adaptive": (dict(COEFFICIENTS, adaptive_h=True),
+                           dict(artificial_viscosity=True, conduction=True, anti_clumping=True,
+                                adaptive_h=True), ()),
 }
 
 
@@ -94,14 +101,33 @@ def test_rates_match_reference_2d_float64(case):
     run_case(2, case, "float64")
 
 
-@pytest.mark.parametrize("case", ["cohesion", "all", "all_adaptive"])
+@pytest.mark.parametrize("case", ["cohesion", "all", "all_adaptive", "isotropic_adaptive"])
 def test_rates_match_reference_2d_float32(case):
     run_case(2, case, "float32")
 
 
-@pytest.mark.parametrize("case", ["repulsive", "capillary", "viscosity", "all"])
+@pytest.mark.parametrize("case", ["repulsive", "cohesion", "capillary", "viscosity", "all",
+                                  "isotropic"])
 def test_rates_match_reference_3d_float64(case):
     run_case(3, case, "float64")
+
+
+@pytest.mark.parametrize("effects, fused", [
+    (Effects(), True),
+    (Effects(artificial_viscosity=True, conduction=True, anti_clumping=True), True),
+    (Effects(cohesion=False), False),
+    (Effects(capillary=True), False),
+    (Effects(viscosity=True), False),
+])
+def test_force_pass_searches_only_within_h_when_the_cohesive_stress_is_isotropic(effects, fused):
+    """With an isotropic cohesive stress the force pass's search radius is h (and the core),
+    not H; the reference comparisons above check that the rates are unchanged by it."""
+    physics = Physics(h=2.5, H=5.0, core_radius=1.1)
+    assert effects.cohesion_in_density_pass is fused
+    expected = 2.5 if fused or not effects.cohesion else 5.0
+    assert physics.force_pass_support(effects) == expected
+    adaptive = Effects(adaptive_h=True, anti_clumping=effects.anti_clumping)
+    assert physics.force_pass_support(adaptive) == pytest.approx(2.5 * physics.h_max_factor)
 
 
 def test_reference_comparison_detects_a_wrong_coefficient():

@@ -66,6 +66,31 @@ def time_batch(batch, steps: int, warmup: int) -> float:
     return (time.perf_counter() - t0) / steps
 
 
+def profile_batch(batch, steps: int) -> dict[str, float]:
+    """Device time per step (ms) of each kernel and grid-build activity over ``steps`` steps,
+    from Warp's activity timing (CUDA only). Graph capture is switched off for the measurement,
+    so that every launch is timed on its own; the sum is therefore a little above the captured
+    wall time. Names are Warp's, with the module hash stripped; largest first."""
+    import re
+
+    import warp as wp
+
+    capture = batch.graph_capture
+    batch.graph_capture = False
+    try:
+        batch.step(1)
+        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+        batch.step(steps)
+        results = wp.timing_end()
+    finally:
+        batch.graph_capture = capture
+    per_step: dict[str, float] = {}
+    for res in results:
+        name = re.sub(r"_[0-9a-f]{6,}$", "", res.name)
+        per_step[name] = per_step.get(name, 0.0) + res.elapsed / steps
+    return dict(sorted(per_step.items(), key=lambda kv: -kv[1]))
+
+
 def time_baseline(batch, steps: int = 2) -> float:
     """Seconds per step of the NumPy/cKDTree baseline on the batch's replicas (looped)."""
     from .baseline import NumpyReplica
@@ -125,6 +150,8 @@ def main(argv=None) -> int:
     parser.add_argument("--baseline", action="store_true",
                         help="also time the NumPy + scipy cKDTree step (warpvdw.baseline), same rows")
     parser.add_argument("--baseline-max-particles", type=int, default=300_000)
+    parser.add_argument("--profile", action="store_true",
+                        help="also print the device time of each kernel per step (CUDA only)")
     parser.add_argument("--out", default=None, help="append JSON lines here")
     args = parser.parse_args(argv)
 
@@ -139,6 +166,8 @@ def main(argv=None) -> int:
     print(header)
     rows = []
     import itertools
+
+    import warp as wp
 
     for (R, N), ratio, rho0 in itertools.product(args.shapes, args.H_over_h, args.mean_densities):
         for eff in args.effects:
@@ -171,6 +200,13 @@ def main(argv=None) -> int:
                                   f"{'numpy':>7} {ratio:>4.1f} {rho0:>4.2f} {nb:>7.1f} "
                                   f"{1e3 * base_sec:>9.3f} {R * N / base_sec:>17.3e}"
                                   f"   (warp is {base_sec / sec:.1f}x faster)", flush=True)
+                        if args.profile and not wp.get_device(batch.device).is_cpu:
+                            kernels = profile_batch(batch, args.steps)
+                            total = sum(kernels.values())
+                            row["kernel_ms_per_step"] = kernels
+                            for name, ms in kernels.items():
+                                print(f"{'':>16}{name:<48} {ms:>8.3f} ms  {100 * ms / total:5.1f}%")
+                            print(f"{'':>16}{'sum of device activity':<48} {total:>8.3f} ms", flush=True)
                         del batch
     if args.out:
         with open(args.out, "a") as f:

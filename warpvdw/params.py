@@ -103,6 +103,14 @@ class Physics:
             r = max(r, self.core_radius)
         return r
 
+    def force_pass_support(self, effects: "Effects") -> float:
+        """Largest pair distance the force pass looks at. With the cohesive force fused into the
+        density pass (`Effects.cohesion_in_density_pass`) the force pass only needs the kernel h
+        and the core; otherwise it is `max_support`."""
+        if not effects.cohesion_in_density_pass:
+            return self.max_support(effects)
+        return self.max_support(dataclasses.replace(effects, cohesion=False))
+
 
 @dataclass(frozen=True)
 class Effects:
@@ -152,6 +160,14 @@ class Effects:
     def tensor_stress(self) -> bool:
         """Whether the pressure tensors are anisotropic (need the gradient pass)."""
         return self.capillary or self.viscosity
+
+    @property
+    def cohesion_in_density_pass(self) -> bool:
+        """Whether the cohesive pair force is summed in the density pass. With an isotropic
+        long-range stress (cohesion without capillary or viscosity) P^H / rhobar^2 = -a for every
+        particle, so the cohesive force and work need only positions, velocities and masses,
+        which the density pass already visits: the force pass then searches only within h."""
+        return self.cohesion and not self.tensor_stress
 
     def label(self) -> str:
         """Short name, e.g. ``cohesion+capillary+thermostat``."""

@@ -3,7 +3,11 @@
 `docs/equations.md` is the specification; this module implements it in three neighbour
 passes (plus two for the adaptive smoothing length):
 
-1. ``density``: rho_i (kernel h) and rhobar_i (kernel H, only with cohesion).
+1. ``density``: rho_i (kernel h) and rhobar_i (kernel H, only with cohesion). With an isotropic
+   long-range stress (`Effects.cohesion_in_density_pass`: cohesion without capillary or
+   viscosity) A^H = -a for every particle, so this pass also sums the cohesive pair force and
+   work (the kernel-H terms of eq. 15 and 16) into dvdt and dudt, and pass 3 searches only
+   within h: about half the candidate pairs of a pass that reaches H.
 2. ``stress``: the per-particle equation of state and, when capillary or viscosity is on, the
    gradient pass (velocity gradient, grad and Brookshaw laplacian of rhobar). It stores the
    pressure tensors already divided by the squared densities:
@@ -11,7 +15,8 @@ passes (plus two for the adaptive smoothing length):
        A^H_i = P^H_i / rhobar_i^2, P^H = -a rhobar^2 1 + C (capillary tensor, eq. 3) (kernel H)
    With neither capillary nor viscosity both are scalars; otherwise d x d matrices.
 3. ``forces``: dv_i/dt and du_i/dt from the symmetric pair forms (eq. 15 and 16), artificial
-   viscosity, conduction and the anti-clumping core.
+   viscosity, conduction and the anti-clumping core (added to the cohesive part of pass 1 when
+   that pass summed it).
 
 `make_rate_kernels` builds the kernels for one (effects, dim, precision, neighbour mode);
 terms that are off are removed at code-generation time with ``wp.static``.
@@ -64,6 +69,7 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
     core = effects.anti_clumping
     adaptive = effects.adaptive_h
     tensor = effects.tensor_stress
+    fused_cohesion = effects.cohesion_in_density_pass
     stress_t = mat if tensor else scalar
 
     zero = scalar(0.0)
@@ -121,10 +127,11 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
     # ------------------------------------------------------------------ pass 1: densities
     @wp.kernel(enable_backward=False, module="unique")
     def density(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
-                x: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
+                x: wp.array(dtype=vec), v: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
                 status: wp.array(dtype=wp.int32), mass: wp.array(dtype=scalar), box: vec,
-                h0: scalar, H0: scalar, hs: wp.array(dtype=scalar),
-                rho: wp.array(dtype=scalar), rhobar: wp.array(dtype=scalar)):
+                h0: scalar, H0: scalar, hs: wp.array(dtype=scalar), a: scalar,
+                rho: wp.array(dtype=scalar), rhobar: wp.array(dtype=scalar),
+                dvdt: wp.array(dtype=vec), dudt: wp.array(dtype=scalar)):
         tid = wp.tid()
         i = wp.hash_grid_point_id(grid, tid)
         r = replica[i]
@@ -133,6 +140,10 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
         xi = x[i]
         s_h = zero
         s_H = zero
+        if wp.static(fused_cohesion):
+            vi = v[i]
+            grad_sum = vec()
+            work = zero
         if wp.static(grouped):
             query = wp.hash_grid_query(grid, points[i], qr, r)
         else:
@@ -147,11 +158,20 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
             if wp.static(cohesion):
                 if rr < H_ij * H_ij:
                     s_H += mass[j] * kernel_w(dist, H_ij)
+                    if wp.static(fused_cohesion):
+                        # j == i adds nothing: d = 0 and v_ii = 0
+                        m_grad_W = (-mass[j] * kernel_f(dist, H_ij)) * d
+                        grad_sum += m_grad_W
+                        work += wp.dot(vi - v[j], m_grad_W)
         rho[i] = s_h
         if wp.static(cohesion):
             rhobar[i] = s_H
         else:
             rhobar[i] = s_h
+        if wp.static(fused_cohesion):
+            # B = A^H_i + A^H_j = -2a: acc -= m_j B grad W, du += m_j B (v_ij . grad W) / 2
+            dvdt[i] = (two * a) * grad_sum
+            dudt[i] = -a * work
 
     # ------------------------------------------------------------------ pass 2: stress
     @wp.kernel(enable_backward=False, module="unique")
@@ -242,7 +262,7 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
                hs: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
                temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
                stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
-               a: scalar, alpha: scalar, beta: scalar, conductivity: scalar,
+               alpha: scalar, beta: scalar, conductivity: scalar,
                core_strength: scalar, core_radius: scalar,
                dvdt: wp.array(dtype=vec), dudt: wp.array(dtype=scalar),
                core_energy: wp.array(dtype=scalar)):
@@ -254,10 +274,13 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
         xi = x[i]
         vi = v[i]
         A_hi = stress_h[i]
-        acc = vec()
-        du = zero
+        if wp.static(fused_cohesion):
+            acc = dvdt[i]
+            du = dudt[i]
+        else:
+            acc = vec()
+            du = zero
         phi = zero
-        cohesive_pair = -two * a
         if wp.static(cohesion and tensor):
             A_Hi = stress_H[i]
         if wp.static(grouped):
@@ -291,14 +314,10 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
                 if wp.static(conduction):
                     du -= m_j / (rho[i] * rho[j]) * two * conductivity * \
                         (temperature[i] - temperature[j]) * f_h
-            if wp.static(cohesion):
+            if wp.static(cohesion and tensor):
                 if rr < H_ij * H_ij:
                     grad_W = -kernel_f(dist, H_ij) * d
-                    if wp.static(tensor):
-                        B = A_Hi + stress_H[j]
-                    else:
-                        # isotropic: P^H / rhobar^2 = -a for every particle, no gather needed
-                        B = cohesive_pair
+                    B = A_Hi + stress_H[j]
                     acc -= m_j * (B * grad_W)
                     du += half * m_j * pair_work(B, vij, grad_W)
             if wp.static(core):

@@ -123,6 +123,7 @@ class Batch:
         self.max_radius = physics.max_support(self.effects)
         self.grid = NeighbourGrid(R, self.box, self.max_radius, self.n_total, d, scalar,
                                   mode=neighbour_mode, device=dev)
+        self._force_query_radius = self.grid.query_radius(physics.force_pass_support(self.effects))
 
         def arr(value, dtype):
             return wp.array(value, dtype=dtype, device=dev)
@@ -209,17 +210,18 @@ class Batch:
                               s(p.adke_k), s(p.adke_eps), s(p.h * p.h_min_factor),
                               s(p.h * p.h_max_factor), self.hs], device=dev)
         qr = self.grid.query_radius(self.max_radius)
-        wp.launch(k.density, dim=n, inputs=[*g, qr, *common, h0, H0, self.hs, self.rho, self.rhobar],
-                  device=dev)
+        wp.launch(k.density, dim=n,
+                  inputs=[*g, qr, x, v, *common[1:], h0, H0, self.hs, s(p.a), self.rho, self.rhobar,
+                          self.dvdt, self.dudt], device=dev)
         wp.launch(k.stress, dim=n,
                   inputs=[*g, qr, x, v, u, self.replica, self.status, self.mass, self.box_vec, h0, H0,
                           self.hs, self.rho, self.rhobar, self._M, s(p.a), s(p.b), s(p.kb), s(p.eta),
                           s(p.eta_v), self.temperature, self.sound_speed, self.stress_h, self.stress_H,
                           self.velocity_gradient, self.grad_rhobar, self.lap_rhobar], device=dev)
         wp.launch(k.forces, dim=n,
-                  inputs=[*g, qr, x, v, self.replica, self.status, self.mass, self.box_vec, h0, H0,
+                  inputs=[*g, self._force_query_radius, x, v, self.replica, self.status, self.mass, self.box_vec, h0, H0,
                           self.hs, self.rho, self.temperature, self.sound_speed, self.stress_h,
-                          self.stress_H, s(p.a), s(p.alpha), s(p.beta), s(p.conductivity),
+                          self.stress_H, s(p.alpha), s(p.beta), s(p.conductivity),
                           s(p.core_strength), s(p.core_radius), self.dvdt, self.dudt,
                           self.core_energy], device=dev)
 
