@@ -401,3 +401,21 @@ def test_status_and_open_of_empty_directory(tmp_path):
     assert not complete and "no sweep here" in text
     with pytest.raises(FileNotFoundError):
         sw.open_sweep(tmp_path)
+
+
+def test_auto_time_step_is_resolved_once_and_recorded_as_auto(tmp_path):
+    """``dt: auto`` in a sweep file: every batch runs at the one step resolved for the grid,
+    and its file says the step came from the automatic rule (not "fixed")."""
+    text = TINY.replace("batch_size: 4", "batch_size: 2\ndt: auto").replace("replicas: 3", "replicas: 1")
+    path = write(tmp_path / "auto.yaml", text)
+    cfg = sw.resolve_time_step(sw.load_sweep(path))
+    assert isinstance(cfg.params.dt, float) and cfg.params.dt > 0
+    summary = sw.run_sweep(path, tmp_path / "out", progress=False)
+    assert summary.ok
+    files = sorted((tmp_path / "out" / "batches").glob("*.nc"))
+    assert len(files) == 2
+    for f in files:
+        with xr.open_dataset(f) as ds:
+            assert float(ds["dt"]) == pytest.approx(cfg.params.dt, rel=1e-12)
+            assert ds.attrs["dt_rule"].startswith("auto, resolved once for the sweep grid: dt = ")
+            assert ds.attrs["dt_limiting_effect"] == cfg.dt_limiting_effect != ""

@@ -616,6 +616,8 @@ class SweepConfig:
         text: the sweep file's text, as read.
         path: where it was read from (None for text).
         warnings: legal but suspicious settings (also issued as `SweepWarning`).
+        dt_rule, dt_limiting_effect: where the step came from when the file asked for
+            ``dt: auto`` (set by `warpvdw.sweep.resolve_time_step`; empty for a fixed dt).
     """
 
     scene: str
@@ -631,6 +633,8 @@ class SweepConfig:
     text: str = ""
     path: str | None = None
     warnings: tuple[str, ...] = ()
+    dt_rule: str = ""
+    dt_limiting_effect: str = ""
 
     @property
     def n_points(self) -> int:

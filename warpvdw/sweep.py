@@ -273,6 +273,8 @@ def run_batch(cfg: SweepConfig, spec: BatchSpec, out_dir, device: str | None = N
                     sweep_file_text=cfg.text, sweep_file_sha256=cfg.text_sha256,
                     replica_start=np.int64(spec.replica_start),
                     replica_stop=np.int64(spec.replica_stop), complete=np.int32(1))
+    if cfg.dt_rule:  # the batch ran at the sweep's resolved step: say so, not "fixed"
+        ds.attrs.update(dt_rule=cfg.dt_rule, dt_limiting_effect=cfg.dt_limiting_effect)
     write_dataset_atomic(ds, batch_path(out_dir, spec.batch_id))
     with contextlib.suppress(FileNotFoundError):
         failure_path(out_dir, spec.batch_id).unlink()
@@ -696,7 +698,9 @@ def resolve_time_step(cfg: SweepConfig) -> SweepConfig:
     from .timestep import time_step_for_scene
 
     ts = time_step_for_scene(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms)
-    return dataclasses.replace(cfg, params=cfg.params.replace(dt=float(ts.dt)))
+    return dataclasses.replace(cfg, params=cfg.params.replace(dt=float(ts.dt)),
+                               dt_rule="auto, resolved once for the sweep grid: " + ts.describe(),
+                               dt_limiting_effect=ts.limiting)
 
 
 def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | None = None,
