@@ -6,6 +6,26 @@ import pytest
 import warpvdw  # noqa: F401  (sets Warp quiet)
 
 
+#: The smallest useful sweep file (2 T x 2 M x 3 replicas of 64 particles, 30 steps, 4 batches);
+#: test_config and test_sweep derive their variants from it with ``str.replace``.
+TINY_SWEEP = """\
+# tiny sweep for the tests
+scene:
+  name: quench
+  n_particles: 64
+  mean_density: 0.6
+  aspect_ratio: 1.0
+temperatures: [0.7, 0.9]
+M: [0.0, 1.0]
+replicas: 3
+equilibration_steps: 10
+steps: 20
+sample_every: 10
+device: cpu
+batch_size: 4
+"""
+
+
 @pytest.fixture(scope="session")
 def device():
     return "cpu"

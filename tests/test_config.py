@@ -9,24 +9,12 @@ import pytest
 from warpvdw.config import (ConfigError, SweepWarning, load_sweep, parse_sweep,
                             validate_scene_parameters)
 from warpvdw.scenes import SceneParameters
+from conftest import TINY_SWEEP
 
 REPO = Path(__file__).resolve().parents[1]
 
-GOOD = """
-scene:
-  name: quench
-  n_particles: 64
-  mean_density: 0.6
-  aspect_ratio: 1.0
-temperatures: [0.9, 0.7]
-M: [0.0, 1.0]
-replicas: 3
-equilibration_steps: 10
-steps: 20
-sample_every: 10
-device: cpu
-batch_size: 4
-"""
+# listed out of order on purpose: the parser sorts the grid
+GOOD = TINY_SWEEP.replace("temperatures: [0.7, 0.9]", "temperatures: [0.9, 0.7]")
 
 
 def parse(text):

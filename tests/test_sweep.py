@@ -24,25 +24,11 @@ import warpvdw.runner
 from warpvdw import sweep as sw
 from warpvdw.cli import main
 from warpvdw.config import ConfigError, parse_sweep
+from conftest import TINY_SWEEP
 
 REPO = Path(__file__).resolve().parents[1]
 
-TINY = """\
-# tiny sweep for the tests
-scene:
-  name: quench
-  n_particles: 64
-  mean_density: 0.6
-  aspect_ratio: 1.0
-temperatures: [0.7, 0.9]
-M: [0.0, 1.0]
-replicas: 3
-equilibration_steps: 10
-steps: 20
-sample_every: 10
-device: cpu
-batch_size: 4
-"""
+TINY = TINY_SWEEP
 
 
 def write(path: Path, text: str) -> Path:
