@@ -9,6 +9,11 @@ from warpvdw import Batch, Effects, Physics
 BOX = np.array([16.0, 16.0])
 ALL_DISSIPATION = Physics(h=2.5, H=5.0, eta=0.3, eta_v=0.1, conductivity=0.2, alpha=0.5, beta=0.5,
                           core_strength=0.3, core_radius=1.0)
+# Two code paths (warpvdw.physics): with capillary (M > 0) or viscosity the long-range stress is
+# a tensor and the force pass sums the cohesive force; without them it is isotropic and the
+# density pass sums it. The conservation tests run both.
+STRESS_PATHS = {"tensor": (ALL_DISSIPATION, 1.0),
+                "isotropic": (ALL_DISSIPATION.replace(eta=0.0, eta_v=0.0), 0.0)}
 
 
 def initial_state(seed=0, n_side=10, speed=0.2):
@@ -27,11 +32,14 @@ def make_batch(physics, integrator, dt, precision="float64", M=0.0, thermostat=F
                  integrator=integrator)
 
 
+@pytest.mark.parametrize("path", list(STRESS_PATHS))
 @pytest.mark.parametrize("precision,tolerance", [("float64", 1e-12), ("float32", 2e-6)])
-def test_momentum_conserved_to_round_off(precision, tolerance):
+def test_momentum_conserved_to_round_off(precision, tolerance, path):
     """Every pair term is antisymmetric: sum m dv/dt = 0 with all effects on, and the total
     momentum stays at its initial value (zero) over many steps."""
-    b = make_batch(ALL_DISSIPATION, "verlet", 0.02, precision, M=1.0, thermostat=True)
+    physics, M = STRESS_PATHS[path]
+    b = make_batch(physics, "verlet", 0.02, precision, M=M, thermostat=True)
+    assert b.effects.cohesion_in_density_pass == (path == "isotropic")
     rates = b.evaluate_rates()
     scale = np.abs(rates["dvdt"]).sum()
     assert scale > 1.0  # the forces are not trivially zero
@@ -41,11 +49,12 @@ def test_momentum_conserved_to_round_off(precision, tolerance):
     assert np.abs(v.sum(axis=1)).max() < 50 * tolerance * np.abs(v).sum()
 
 
+@pytest.mark.parametrize("M", [1.0, 0.0])
 @pytest.mark.parametrize("precision", ["float64", "float32"])
-def test_energy_drift_verlet_thermostat_and_dissipation_off(precision):
+def test_energy_drift_verlet_thermostat_and_dissipation_off(precision, M):
     physics = Physics(h=2.5, H=5.0)
-    b = make_batch(physics, "verlet", 0.01, precision, M=1.0)
-    assert b.effects.capillary and not b.effects.thermostat
+    b = make_batch(physics, "verlet", 0.01, precision, M=M)
+    assert b.effects.capillary == (M > 0) and not b.effects.thermostat
     e0 = b.energies()["total"][0]
     b.step(1000)
     e1 = b.energies()["total"][0]
@@ -53,10 +62,13 @@ def test_energy_drift_verlet_thermostat_and_dissipation_off(precision):
     assert b.energies()["thermostat_work"][0] == 0.0
 
 
-def test_dissipation_conserves_total_energy():
-    """Viscosity, artificial viscosity and conduction move energy between kinetic and internal;
-    with the thermostat off the total (with the core potential) is still conserved."""
-    b = make_batch(ALL_DISSIPATION, "rk4", 0.02, M=1.0)
+@pytest.mark.parametrize("path", list(STRESS_PATHS))
+def test_dissipation_conserves_total_energy(path):
+    """Viscosity (tensor path only), artificial viscosity and conduction move energy between
+    kinetic and internal; with the thermostat off the total (with the core potential) is still
+    conserved."""
+    physics, M = STRESS_PATHS[path]
+    b = make_batch(physics, "rk4", 0.02, M=M)
     e0 = b.energies()
     b.step(200)
     e1 = b.energies()
