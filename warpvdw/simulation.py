@@ -211,9 +211,10 @@ class Batch:
                               s(p.h * p.h_max_factor), self.hs], device=dev)
         qr = self.grid.query_radius(self.max_radius)
         wp.launch(k.density, dim=n,
-                  inputs=[*g, qr, x, v, u, *common[1:], h0, H0, self.hs, s(p.a), s(p.b), s(p.kb),
-                          self.rho, self.rhobar, self.temperature, self.sound_speed, self.stress_h,
-                          self.stress_H, self.dvdt, self.dudt], device=dev)
+                  inputs=[*g, qr, x, v, u, self.replica, self.status, self.mass, self.box_vec, h0, H0,
+                          self.hs, s(p.a), s(p.b), s(p.kb), self.rho, self.rhobar,
+                          self.temperature, self.sound_speed, self.stress_h, self.stress_H,
+                          self.dvdt, self.dudt], device=dev)
         if k.stress is not None:  # the gradient pass, only with a tensor term
             wp.launch(k.stress, dim=n,
                       inputs=[*g, qr, x, v, u, self.replica, self.status, self.mass, self.box_vec, h0,
@@ -222,11 +223,11 @@ class Batch:
                               self.stress_h, self.stress_H, self.velocity_gradient,
                               self.grad_rhobar, self.lap_rhobar], device=dev)
         wp.launch(k.forces, dim=n,
-                  inputs=[*g, self._force_query_radius, x, v, self.replica, self.status, self.mass, self.box_vec, h0, H0,
-                          self.hs, self.rho, self.temperature, self.sound_speed, self.stress_h,
-                          self.stress_H, s(p.alpha), s(p.beta), s(p.conductivity),
-                          s(p.core_strength), s(p.core_radius), self.dvdt, self.dudt,
-                          self.core_energy], device=dev)
+                  inputs=[*g, self._force_query_radius, x, v, self.replica, self.status, self.mass,
+                          self.box_vec, h0, H0, self.hs, self.rho, self.temperature,
+                          self.sound_speed, self.stress_h, self.stress_H, s(p.alpha), s(p.beta),
+                          s(p.conductivity), s(p.core_strength), s(p.core_radius), self.dvdt,
+                          self.dudt, self.core_energy], device=dev)
 
     def evaluate_rates(self) -> dict[str, np.ndarray]:
         """Evaluate the rates once at the current state and return them as NumPy arrays:
