@@ -1,19 +1,16 @@
 """The rate passes of the smooth-particle van der Waals fluid, generated per effect set.
 
 `docs/equations.md` is the specification; this module implements it in three neighbour
-passes, or two when no term makes the stress a tensor (plus two for the adaptive smoothing
-length):
+passes (plus two for the adaptive smoothing length):
 
 1. ``density``: rho_i (kernel h) and rhobar_i (kernel H, only with cohesion). With an isotropic
    long-range stress (`Effects.cohesion_in_density_pass`: cohesion without capillary or
    viscosity) A^H = -a for every particle, so this pass also sums the cohesive pair force and
    work (the kernel-H terms of eq. 15 and 16) into dvdt and dudt, and pass 3 searches only
-   within h: about half the candidate pairs of a pass that reaches H. Without a tensor term
-   this pass ends with the per-particle equation of state (T, sound speed, A^h, A^H).
-2. ``stress`` (only when capillary or viscosity is on): the per-particle equation of state and
-   the gradient pass (velocity gradient, grad and Brookshaw laplacian of rhobar). Without a
-   tensor term there is no pass 2: the equation of state is the epilogue of pass 1. The
-   pressure tensors are stored already divided by the squared densities:
+   within h: about half the candidate pairs of a pass that reaches H.
+2. ``stress``: the per-particle equation of state and, when capillary or viscosity is on, the
+   gradient pass (velocity gradient, grad and Brookshaw laplacian of rhobar). It stores the
+   pressure tensors already divided by the squared densities:
        A^h_i = P^h_i / rho_i^2,   P^h = p_rep 1 - 2 eta S - eta_v tr(G) 1          (kernel h)
        A^H_i = P^H_i / rhobar_i^2, P^H = -a rhobar^2 1 + C (capillary tensor, eq. 3) (kernel H)
    With neither capillary nor viscosity both are scalars; otherwise d x d matrices.
@@ -91,18 +88,6 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
             return h_ij, h_ij * (H0 / h0)
         return h0, H0
 
-    @wp.func
-    def equation_of_state(rho_i: scalar, rb_i: scalar, u_i: scalar, a: scalar, b: scalar,
-                          kb: scalar):
-        # temperature (eq. 11), repulsive pressure and its sound speed (docs/equations.md)
-        if wp.static(cohesion):
-            T_i = (u_i + a * rb_i) / kb
-        else:
-            T_i = u_i / kb
-        p_rep = rho_i * kb * T_i / (one - rho_i * b)
-        c_i = wp.sqrt(two * kb * wp.max(T_i, zero)) / (one - rho_i * b)
-        return T_i, p_rep, c_i
-
     # ------------------------------------------------------------------ ADKE pilot density
     @wp.kernel(enable_backward=False, module="unique")
     def pilot_density(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
@@ -142,13 +127,10 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
     # ------------------------------------------------------------------ pass 1: densities
     @wp.kernel(enable_backward=False, module="unique")
     def density(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
-                x: wp.array(dtype=vec), v: wp.array(dtype=vec), u: wp.array(dtype=scalar),
-                replica: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
-                mass: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar,
-                hs: wp.array(dtype=scalar), a: scalar, b: scalar, kb: scalar,
+                x: wp.array(dtype=vec), v: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
+                status: wp.array(dtype=wp.int32), mass: wp.array(dtype=scalar), box: vec,
+                h0: scalar, H0: scalar, hs: wp.array(dtype=scalar), a: scalar,
                 rho: wp.array(dtype=scalar), rhobar: wp.array(dtype=scalar),
-                temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
-                stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
                 dvdt: wp.array(dtype=vec), dudt: wp.array(dtype=scalar)):
         tid = wp.tid()
         i = wp.hash_grid_point_id(grid, tid)
@@ -185,45 +167,40 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
         if wp.static(cohesion):
             rhobar[i] = s_H
         else:
-            s_H = s_h
             rhobar[i] = s_h
-        if wp.static(not tensor):
-            T_i, p_rep, c_i = equation_of_state(s_h, s_H, u[i], a, b, kb)
-            temperature[i] = T_i
-            sound_speed[i] = c_i
-            stress_h[i] = p_rep / (s_h * s_h)
-            if wp.static(cohesion):
-                stress_H[i] = -a
         if wp.static(fused_cohesion):
             # B = A^H_i + A^H_j = -2a: acc -= m_j B grad W, du += m_j B (v_ij . grad W) / 2
             dvdt[i] = (two * a) * grad_sum
             dudt[i] = -a * work
 
     # ------------------------------------------------------------------ pass 2: stress
-    stress = None  # no pass 2 without a tensor term
-    if tensor:
-        @wp.kernel(enable_backward=False, module="unique")
-        def stress(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
-                   x: wp.array(dtype=vec), v: wp.array(dtype=vec), u: wp.array(dtype=scalar),
-                   replica: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
-                   mass: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar,
-                   hs: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
-                   rhobar: wp.array(dtype=scalar), gradient_coefficient: wp.array(dtype=scalar),
-                   a: scalar, b: scalar, kb: scalar, eta: scalar, eta_v: scalar,
-                   temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
-                   stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
-                   velocity_gradient: wp.array(dtype=mat), grad_rhobar: wp.array(dtype=vec),
-                   lap_rhobar: wp.array(dtype=scalar)):
-            tid = wp.tid()
-            i = wp.hash_grid_point_id(grid, tid)
-            r = replica[i]
-            if status[r] != 0:
-                return
-            rho_i = rho[i]
-            rb_i = rhobar[i]
-            T_i, p_rep, c_i = equation_of_state(rho_i, rb_i, u[i], a, b, kb)
-            temperature[i] = T_i
-            sound_speed[i] = c_i
+    @wp.kernel(enable_backward=False, module="unique")
+    def stress(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+               x: wp.array(dtype=vec), v: wp.array(dtype=vec), u: wp.array(dtype=scalar),
+               replica: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
+               mass: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar,
+               hs: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
+               rhobar: wp.array(dtype=scalar), gradient_coefficient: wp.array(dtype=scalar),
+               a: scalar, b: scalar, kb: scalar, eta: scalar, eta_v: scalar,
+               temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
+               stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
+               velocity_gradient: wp.array(dtype=mat), grad_rhobar: wp.array(dtype=vec),
+               lap_rhobar: wp.array(dtype=scalar)):
+        tid = wp.tid()
+        i = wp.hash_grid_point_id(grid, tid)
+        r = replica[i]
+        if status[r] != 0:
+            return
+        rho_i = rho[i]
+        rb_i = rhobar[i]
+        if wp.static(cohesion):
+            T_i = (u[i] + a * rb_i) / kb
+        else:
+            T_i = u[i] / kb
+        temperature[i] = T_i
+        p_rep = rho_i * kb * T_i / (one - rho_i * b)
+        sound_speed[i] = wp.sqrt(two * kb * wp.max(T_i, zero)) / (one - rho_i * b)
+        if wp.static(tensor):
             xi = x[i]
             vi = v[i]
             G = mat()
@@ -264,6 +241,10 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
             stress_h[i] = P_h / (rho_i * rho_i)
             if wp.static(cohesion):
                 stress_H[i] = P_H / (rb_i * rb_i)
+        else:
+            stress_h[i] = p_rep / (rho_i * rho_i)
+            if wp.static(cohesion):
+                stress_H[i] = -a
 
     # ------------------------------------------------------------------ pass 3: forces
     @wp.func

@@ -211,17 +211,13 @@ class Batch:
                               s(p.h * p.h_max_factor), self.hs], device=dev)
         qr = self.grid.query_radius(self.max_radius)
         wp.launch(k.density, dim=n,
+                  inputs=[*g, qr, x, v, self.replica, self.status, self.mass, self.box_vec, h0, H0,
+                          self.hs, s(p.a), self.rho, self.rhobar, self.dvdt, self.dudt], device=dev)
+        wp.launch(k.stress, dim=n,
                   inputs=[*g, qr, x, v, u, self.replica, self.status, self.mass, self.box_vec, h0, H0,
-                          self.hs, s(p.a), s(p.b), s(p.kb), self.rho, self.rhobar,
-                          self.temperature, self.sound_speed, self.stress_h, self.stress_H,
-                          self.dvdt, self.dudt], device=dev)
-        if k.stress is not None:  # the gradient pass, only with a tensor term
-            wp.launch(k.stress, dim=n,
-                      inputs=[*g, qr, x, v, u, self.replica, self.status, self.mass, self.box_vec, h0,
-                              H0, self.hs, self.rho, self.rhobar, self._M, s(p.a), s(p.b), s(p.kb),
-                              s(p.eta), s(p.eta_v), self.temperature, self.sound_speed,
-                              self.stress_h, self.stress_H, self.velocity_gradient,
-                              self.grad_rhobar, self.lap_rhobar], device=dev)
+                          self.hs, self.rho, self.rhobar, self._M, s(p.a), s(p.b), s(p.kb), s(p.eta),
+                          s(p.eta_v), self.temperature, self.sound_speed, self.stress_h, self.stress_H,
+                          self.velocity_gradient, self.grad_rhobar, self.lap_rhobar], device=dev)
         wp.launch(k.forces, dim=n,
                   inputs=[*g, self._force_query_radius, x, v, self.replica, self.status, self.mass,
                           self.box_vec, h0, H0, self.hs, self.rho, self.temperature,
