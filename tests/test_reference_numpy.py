@@ -500,15 +500,9 @@ def test_two_particle_repulsive_pressure_force():
     np.testing.assert_array_equal(out["rhobar"], out["rho"])
 
 
-def test_two_particle_with_cohesion_and_core():
-    h, H, cc, sigma = 2.5, 5.0, 0.7, 1.6
-    box = np.array([20.0, 20.0])
-    x = np.array([[10.0, 10.0], [11.3, 10.4]])
-    v = np.zeros((2, 2))
-    u = np.array([1.1, 0.9])
-    m = np.array([1.0, 2.0])
-    out = reference_rates(x, v, u, m, box, h=h, H=H, core_strength=cc, core_radius=sigma)
-
+def _two_particle_sums(x, m, h, H):
+    """Pass 1 by hand for two 2D particles within h of each other: r_12, |r_12|, F(r, h),
+    F(r, H), rho (2,) and rhobar (2,), with the Lucy kernel written out (C_2 = 5 / pi)."""
     r12 = x[0] - x[1]
     r = np.sqrt(r12 @ r12)
 
@@ -521,6 +515,19 @@ def test_two_particle_with_cohesion_and_core():
     W0H, WrH, FH = WF(H)
     rho = np.array([m[0] * W0h + m[1] * Wrh, m[1] * W0h + m[0] * Wrh])
     rb = np.array([m[0] * W0H + m[1] * WrH, m[1] * W0H + m[0] * WrH])
+    return r12, r, Fh, FH, rho, rb
+
+
+def test_two_particle_with_cohesion_and_core():
+    h, H, cc, sigma = 2.5, 5.0, 0.7, 1.6
+    box = np.array([20.0, 20.0])
+    x = np.array([[10.0, 10.0], [11.3, 10.4]])
+    v = np.zeros((2, 2))
+    u = np.array([1.1, 0.9])
+    m = np.array([1.0, 2.0])
+    out = reference_rates(x, v, u, m, box, h=h, H=H, core_strength=cc, core_radius=sigma)
+
+    r12, r, Fh, FH, rho, rb = _two_particle_sums(x, m, h, H)
     T = u + 2.0 * rb
     prep = rho * T / (1 - 0.5 * rho)
     patt = -2.0 * rb**2
@@ -543,18 +550,7 @@ def test_two_particle_gradients():
     v = np.array([[0.3, -0.1], [-0.2, 0.05]])
     m = np.array([1.0, 2.0])
     out = reference_rates(x, v, np.ones(2), m, box, h=h, H=H, eta=0.5, M=0.2)
-    r12 = x[0] - x[1]
-    r = np.sqrt(r12 @ r12)
-
-    def WF(hk):
-        q = r / hk
-        return (5 / (np.pi * hk**2), 5 / (np.pi * hk**2) * (1 + 3 * q) * (1 - q) ** 3,
-                60 / np.pi * (1 - q) ** 2 / hk**4)
-
-    W0h, Wrh, Fh = WF(h)
-    W0H, WrH, FH = WF(H)
-    rho = np.array([m[0] * W0h + m[1] * Wrh, m[1] * W0h + m[0] * Wrh])
-    rb = np.array([m[0] * W0H + m[1] * WrH, m[1] * W0H + m[0] * WrH])
+    r12, r, Fh, FH, rho, rb = _two_particle_sums(x, m, h, H)
     gradh = -Fh * r12  # grad_1 W_12 with h; grad_2 W_21 = -gradh
     gradH = -FH * r12
     G1 = m[1] / rho[1] * np.outer(v[1] - v[0], gradh)
