@@ -1,50 +1,55 @@
-# quick.yaml: the smallest sweep that shows liquid-vapour separation.
+# quick.yaml: the smallest sweep that gives a coexistence curve you can trust.
 #
 #   warpvdw validate sweeps/quick.yaml          # check it, run nothing
 #   warpvdw run sweeps/quick.yaml --out runs/quick
 #   warpvdw status runs/quick
 #   warpvdw analyze runs/quick --out runs/quick/report
 #
-# Sized for a laptop: about 30 s on one CPU core (Warp's CPU device is
-# single-threaded). Copy this file and edit it; `warpvdw validate` lists every
-# problem (key, value and what is allowed) before anything runs.
+# Direct coexistence in slab geometry (the standard way in molecular
+# simulation): a liquid slab between two vapour layers, started at the exact
+# coexistence densities, held at each temperature. Sized for a laptop: about
+# a minute on one CPU core (Warp's CPU device is single-threaded).
+#
+# What it shows: the liquid branch of the binodal, within about 1 % of the
+# exact van der Waals densities. What it does not: the vapour. With particle
+# mass 1 and h = 2.5 a vapour particle has no neighbours (the density floor
+# m W(0, h) = 0.25 is above every vapour density here), so the vapour
+# condenses and its density is reported as not resolved (vapour_status
+# floor_limited), never as a number. sweeps/coexistence_slab.yaml resolves it
+# (GPU-sized). With both branches missing the critical point is refused,
+# with the reason.
 #
 # Units are reduced: a = 2, b = 0.5, k_b = 1, particle mass 1, so the critical
 # point is T_c = 32/27 ~ 1.185, rho_c = 2/3, and close packing is rho = 1/b = 2.
 
-description: quench of a homogeneous van der Waals fluid to two temperatures
+description: liquid-vapour coexistence of a slab at three temperatures
 
-# The scene and its parameters (any field of warpvdw.scenes.SceneParameters,
-# except temperature / M, which come from the grid below, and the run
-# settings, which are top-level keys further down).
 scene:
-  name: quench              # quench | slab | droplet | bubble
-  n_particles: 300          # particles per replica
-  mean_density: 0.6         # mass density of the box; must satisfy rho b < 1 (< 2)
-  aspect_ratio: 2.0         # box length along x / the other lengths: 31.6 x 15.8 here
-                            # (every box length must be >= 2H)
+  name: slab                # quench | slab | droplet | bubble
+  n_particles: auto         # sized so both phases hold a bulk plateau at the
+                            # hottest temperature (here 427 particles, 47.7 x 11.9)
+  aspect_ratio: 4.0         # box length along x / the other lengths
+  slab_fraction: 0.4        # share of the box length filled by liquid at the start
   h: 2.5                    # support radius of the repulsive kernel
   H: 5.0                    # support radius of the cohesive kernel (H >= h; typically 2h)
-  eta: 0.1                  # shear viscosity (more damps the spinodal growth: slower)
-  conductivity: 2.0         # heat conduction; the quench needs it (> 0) to phase separate
-  initial_temperature: 1.5  # the fluid is first equilibrated above T_c, then quenched
+  eta: 0.5                  # shear viscosity: damps the sound modes of the slab
+  conductivity: 2.0         # heat conduction
   seed: 0                   # replica k uses seed + k, whatever batch it runs in
 
 # The grid: every temperature x every M x `replicas` independent replicas.
 # Each axis is a list, a single number, {start, stop, num} (evenly spaced,
 # both ends included) or {start, stop, step}.
-temperatures: [0.75, 0.8]   # thermostat targets (> 0; T >= T_c is allowed: no coexistence)
+temperatures: [0.6, 0.7, 0.8]
 M: [1.0]                    # gradient coefficient of the capillary tensor (>= 0; 0 = off)
 replicas: 2
 
-# Run settings.
-equilibration_steps: 100    # steps at initial_temperature before the quench
-steps: 2000                 # production steps at the target temperature
-sample_every: 50            # steps between time-series samples (<= steps)
+# Run settings. Every time average (and the equilibrium verdict) is over the
+# second half of the samples: here 21 samples of the last 1000 steps.
+equilibration_steps: 1000   # the slab starts at coexistence; its vapour condenses
+steps: 1600                 # production steps at the target temperature
+sample_every: 40            # steps between samples (the verdicts need >= 8 in the window)
 integrator: verlet          # verlet (2nd order, symplectic) | rk4 (the paper's)
-dt: 0.05                    # time step
+dt: auto                    # the stable step of every active effect (here acoustic, 0.033)
 precision: float32          # float32 | float64
 
 device: auto                # auto (CUDA if present, else cpu) | cpu | cuda | cuda:N
-# batch_size: 64            # most replicas per batch; default: 64 on CPU, about
-                            # 4 million particles' worth on a GPU

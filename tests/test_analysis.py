@@ -35,12 +35,14 @@ def _gauss_mix(centres, peaks, sigma, weights):
 def make_sweep(temperatures=(0.8, 0.9, 1.0, 1.1), Ms=(0.5, 1.0, 2.0, 4.0), n_rep=6, *,
                law=None, noise=0.004, seed=0, slab=True, width_exponent=0.5,
                width_amp=(1.5, 2.0, 2.5, 3.0), width_noise=0.02, n_time=40, n_bins=80,
-               unstable=(), pending=()):
+               unstable=(), pending=(), floor=0.01, time_error=None):
     """Synthetic sweep.
 
     law=None: per-replica densities = exact binodal + N(0, noise).  law=dict(Tc, rhoc, A, B,
     beta): densities from the rectilinear diameter + scaling law.  T >= Tc -> not_separated.
-    ``unstable``/``pending``: iterables of (iT, iM, iR) / (iT, iM) index tuples.
+    ``unstable``/``pending``: iterables of (iT, iM, iR) / (iT, iM) index tuples. ``floor``: the
+    density floor; a vapour draw below VAPOUR_RESOLUTION x floor is ``floor_limited``.
+    ``time_error``: each replica's own (time-block) error, default noise / 3.
     Returns (ds, truth) where truth holds the noise-free densities and the raw draws.
     """
     rng = np.random.default_rng(seed)
@@ -70,7 +72,12 @@ def make_sweep(temperatures=(0.8, 0.9, 1.0, 1.1), Ms=(0.5, 1.0, 2.0, 4.0), n_rep
         status[iT, iM, :] = "pending"
     good = status == "ok"
     rl_ds = np.where(good, rl, np.nan)
-    rg_ds = np.where(good, rg, np.nan)
+    from warpvdw.coexistence import VAPOUR_RESOLUTION
+
+    vapour_status = np.where(good & (rg < VAPOUR_RESOLUTION * floor), "floor_limited", status)
+    vapour_good = vapour_status == "ok"
+    rg_ds = np.where(vapour_good, rg, np.nan)
+    terr = noise / 3.0 if time_error is None else time_error
 
     # density histograms: two Gaussian peaks at the replica's coexistence densities
     edges = np.linspace(0.0, 2.0, n_bins + 1)
@@ -104,8 +111,12 @@ def make_sweep(temperatures=(0.8, 0.9, 1.0, 1.1), Ms=(0.5, 1.0, 2.0, 4.0), n_rep
         "density_histogram": (dims3 + ("density_bin",), hist),
         "rho_liquid": (dims3, rl_ds),
         "rho_gas": (dims3, rg_ds),
+        "rho_liquid_err": (dims3, np.where(good, terr, np.nan)),
+        "rho_gas_err": (dims3, np.where(vapour_good, terr, np.nan)),
         "status": (dims3, status),
-        "density_floor": ((), 0.05, {"long_name": "m W(0, h)", "units": "reduced (m / l^d)"}),
+        "vapour_status": (dims3, vapour_status),
+        "vapour_resolved": (dims3, vapour_good.astype(np.int8)),
+        "density_floor": ((), floor, {"long_name": "m W(0, h)", "units": "reduced (m / l^d)"}),
     }
     tt = np.broadcast_to(T[:, None, None, None], shape + (n_time,))
     mt = tt * (1 + 0.01 * rng.standard_normal(shape + (n_time,)))
@@ -118,7 +129,7 @@ def make_sweep(temperatures=(0.8, 0.9, 1.0, 1.1), Ms=(0.5, 1.0, 2.0, 4.0), n_rep
         arr = arr.copy()
         arr[pend] = np.nan
         data[name] = (dims4, arr)
-    truth = {"rho_liquid": l, "rho_gas": g, "rl_draw": rl_ds, "rg_draw": rg_ds}
+    truth = {"rho_liquid": l, "rho_gas": g, "rl_draw": rl_ds, "rg_draw": rg_ds, "rg_all": rg}
     if slab:
         amp = np.asarray(width_amp, float)[:nT]
         w = amp[:, None, None] * M[None, :, None] ** width_exponent
@@ -162,7 +173,7 @@ def test_table_means_and_standard_errors():
     # the standard error matches the known noise / sqrt(n)
     np.testing.assert_allclose(float(t.rho_gas_se.median()), 0.004 / np.sqrt(6), rtol=0.4)
     assert int(t.n_unstable.sum()) == 2
-    assert int(t.n_separated.sel(temperature=0.8, M=0.5)) == 5
+    assert int(t.n_ok.sel(temperature=0.8, M=0.5)) == 5
     assert (t.n_replicas == 6).all()
     assert t.rho_liquid.attrs["units"] and t.rho_liquid.attrs["long_name"]
     assert t.rho_liquid_rel_error.attrs["units"] == "1"
@@ -176,7 +187,7 @@ def test_table_single_replica_and_above_tc():
     ds, _ = make_sweep(temperatures=(0.9, 1.25), n_rep=3, unstable=[(0, 1, 0), (0, 1, 1)])
     t = A.coexistence_table(ds)
     # n = 1: mean defined, error NaN
-    assert int(t.n_separated.isel(temperature=0, M=1)) == 1
+    assert int(t.n_ok.isel(temperature=0, M=1)) == 1
     assert np.isfinite(t.rho_liquid.isel(temperature=0, M=1))
     assert np.isnan(t.rho_liquid_se.isel(temperature=0, M=1))
     # above T_c: not separated, exact NaN
@@ -223,7 +234,7 @@ def test_critical_point_free_beta():
     ds, _ = make_sweep(temperatures=T, Ms=(1.0,), n_rep=10, law=law, noise=0.002,
                        slab=False, seed=5)
     t = A.coexistence_table(ds)
-    fit = A.estimate_critical_point(t, fit_beta=True)
+    fit = A.estimate_critical_point(t, fit_beta=True, form="leading")
     assert fit.success and fit.beta_free
     assert abs(fit.beta - 0.38) < 3 * fit.beta_err
     assert abs(fit.T_c - 1.05) < 3 * fit.T_c_err
@@ -256,7 +267,7 @@ def test_mean_histogram_normalised_and_peaks():
     exp_l = np.broadcast_to(truth["rho_liquid"][:, None], ok.shape)
     assert np.all(abs(pk.rho_gas_peak.values[ok] - exp_g[ok]) <= bw)
     assert np.all(abs(pk.rho_liquid_peak.values[ok] - exp_l[ok]) <= bw)
-    assert float(h.density_floor) == 0.05
+    assert float(h.density_floor) == 0.01
 
 
 # ----------------------------------------------------------------------------------------
@@ -302,8 +313,8 @@ def test_partial_sweep_reported(tmp_path):
     paths = A.analyze(ds, tmp_path / "rep", figures=False)
     rep = open(paths["report_md"]).read()
     assert "partial" in rep
-    assert "Pending" in rep and "T=1.1, M=0.5: 6/6" in rep and "T=1, M=4: 6/6" in rep
-    assert "Unstable" in rep and "T=0.8, M=0.5: 1/6" in rep
+    assert "| 1.1 | 0.5 | pending 6 |" in rep and "| 1 | 4 | pending 6 |" in rep
+    assert "| 0.8 | 0.5 | ok 5, unstable 1 |" in rep
 
 
 def test_all_pending_sweep(tmp_path):
@@ -378,7 +389,7 @@ def test_open_mfdataset_directory_and_script(tmp_path):
     assert int(t_script.n_pending.sum()) == 12
     t_script.close()
     rep = (out / "report.md").read_text()
-    assert "T=0.9, M=2: 6/6" in rep and "T=1, M=1: 6/6" in rep
+    assert "| 0.9 | 2 | pending 6 |" in rep and "| 1 | 1 | pending 6 |" in rep
 
 
 # ----------------------------------------------------------------------------------------
@@ -386,7 +397,8 @@ def test_open_mfdataset_directory_and_script(tmp_path):
 # ----------------------------------------------------------------------------------------
 
 def test_analyze_writes_files(tmp_path):
-    ds, _ = make_sweep(unstable=[(0, 1, 2)])
+    ds, _ = make_sweep(temperatures=(0.7, 0.8, 0.9, 1.0, 1.1), unstable=[(0, 1, 2)],
+                       width_amp=(1.3, 1.5, 2.0, 2.5, 3.0))
     paths = A.analyze(ds, tmp_path / "out", fit_beta=True)
     for key in ("coexistence_csv", "critical_point_csv", "interface_csv", "interface_fit_csv",
                 "thermal_csv", "derived_nc", "phase_diagram_png", "density_histograms_png",
@@ -403,12 +415,13 @@ def test_analyze_writes_files(tmp_path):
                 rows = list(csv.DictReader(fh))
             assert rows, key
     rows = list(csv.DictReader(open(paths["coexistence_csv"])))
-    assert len(rows) == 4 * 4 and "rho_liquid_se" in rows[0]
+    assert len(rows) == 5 * 4 and "rho_liquid_se" in rows[0] and "rho_liquid_err" in rows[0]
     cp = list(csv.DictReader(open(paths["critical_point_csv"])))
     assert {r["M"] for r in cp} >= {"all"} and len(cp) == 2 * (4 + 1)
     pooled = [r for r in cp if r["M"] == "all" and r["beta_free"] == "False"][0]
     # the synthetic data follow the exact binodal: T_c close to 32/27
-    assert abs(float(pooled["T_c"]) - TC_EXACT) < 0.05
+    assert pooled["success"] == "True", pooled["message"]
+    assert abs(float(pooled["T_c"]) - TC_EXACT) < 0.01
     rep = open(paths["report_md"]).read()
     for name in ("phase_diagram.png", "density_histograms.png", "interface_width.png",
                  "surface_tension.png"):
@@ -440,7 +453,7 @@ def test_analyze_bulk_scene_and_bytes_status(tmp_path):
     ds, _ = make_sweep(slab=False, unstable=[(0, 0, 0)])
     ds["status"] = ds["status"].astype("S13")  # char-array encodings decode to bytes
     t = A.coexistence_table(ds)
-    assert int(t.n_unstable.sum()) == 1 and int(t.n_separated.sum()) == 4 * 4 * 6 - 1
+    assert int(t.n_unstable.sum()) == 1 and int(t.n_ok.sum()) == 4 * 4 * 6 - 1
     paths = A.analyze(ds, tmp_path, figures=False)
     assert "interface_csv" not in paths and "interface_width_png" not in paths
     assert "not a slab scene" in open(paths["report_md"]).read()

@@ -8,7 +8,9 @@ import pytest
 
 from warpvdw.config import (ConfigError, SweepWarning, load_sweep, parse_sweep,
                             validate_scene_parameters)
-from warpvdw.scenes import SceneParameters
+from warpvdw.coexistence import window_size
+from warpvdw.scenes import SceneParameters, bulk_geometry_problems, resolve_geometry
+from warpvdw.timeseries import MIN_WINDOW_SAMPLES
 from conftest import TINY_SWEEP
 
 REPO = Path(__file__).resolve().parents[1]
@@ -58,7 +60,11 @@ def test_ranges_and_scalars():
     assert parse(GOOD + "dt: 1e-3\n").params.dt == pytest.approx(1e-3)
     # a bare scene name means its default parameters
     cfg = parse("scene: droplet\ntemperatures: 0.8\nM: 1\nreplicas: 1\n")
-    assert cfg.scene == "droplet" and cfg.params.n_particles == SceneParameters.n_particles
+    assert cfg.scene == "droplet" and SceneParameters.n_particles == "auto"
+    # ... and n_particles: auto is sized once for the grid, large enough for bulk phases
+    auto = resolve_geometry("droplet", SceneParameters(), [0.8], [1.0])
+    assert cfg.params.n_particles == auto.n_particles > 1000 and cfg.params.box == auto.box
+    assert bulk_geometry_problems("droplet", cfg.params, [0.8], [1.0]) == []
 
 
 def test_every_problem_reported_at_once():
@@ -166,15 +172,32 @@ def test_structure_problems():
 
 
 def test_warnings_not_errors():
-    slab = GOOD.replace("name: quench", "name: slab").replace("[0.9, 0.7]", "[0.9, 1.2]")
+    slab = GOOD.replace("name: quench", "name: slab").replace("[0.9, 0.7]", "[0.9, 1.2]") \
+        .replace("  n_particles: 64\n", "")
     with pytest.warns(SweepWarning, match="T_c"):
         cfg = parse(slab)
     assert cfg.temperatures == (0.9, 1.2)
     with pytest.warns(SweepWarning, match="conduct"):
         parse(GOOD.replace("aspect_ratio: 1.0", "aspect_ratio: 1.0\n  conductivity: 0.0"))
+    # an averaging window too short for the verdicts is legal, but said
+    with pytest.warns(SweepWarning, match="averaging window .* holds 2 samples"):
+        parse(GOOD)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        parse(GOOD)
+        parse(GOOD.replace("sample_every: 10", "sample_every: 1"))
+
+
+def test_two_phase_scene_too_small_for_bulk_is_refused_with_the_size_needed():
+    slab = GOOD.replace("name: quench", "name: slab").replace("n_particles: 64", "n_particles: 400") \
+        .replace("aspect_ratio: 1.0", "aspect_ratio: 2.0")
+    probs, text = problems(slab)
+    assert len(probs) == 1 and probs[0].startswith("scene.n_particles: got 400")
+    # the hottest temperature below T_c sets the size; the message says what is enough
+    assert "T = 0.9" in probs[0] and "n_particles: auto (here " in probs[0]
+    need = resolve_geometry("slab", SceneParameters(aspect_ratio=2.0), [0.7, 0.9], [0.0, 1.0])
+    assert f"here {need.n_particles}," in probs[0]
+    assert parse(slab.replace("n_particles: 400", f"n_particles: {need.n_particles}")
+                 .replace("sample_every: 10", "sample_every: 1")).params.n_particles == need.n_particles
 
 
 def test_validate_scene_parameters():
@@ -192,9 +215,10 @@ def test_validate_scene_parameters():
 def test_shipped_sweeps_validate(name):
     cfg = load_sweep(REPO / "sweeps" / name)
     assert cfg.text.startswith("#")
-    if name == "quick.yaml":
-        assert cfg.scene == "quench" and cfg.n_points <= 8 and cfg.params.n_particles <= 400
-        assert cfg.params.conductivity > 0
+    if name == "quick.yaml":  # a minute on one core, and every point can be judged
+        assert cfg.scene == "slab" and cfg.n_points <= 8 and cfg.params.n_particles <= 500
+        assert bulk_geometry_problems(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms) == []
+        assert window_size(cfg.params) >= MIN_WINDOW_SAMPLES
     if name == "gradient_M.yaml":
         assert cfg.scene == "slab" and cfg.temperatures == (0.8,) and cfg.Ms == (1.0, 8.0, 21.0)
     if name == "phase_diagram.yaml":

@@ -260,9 +260,9 @@ def test_beyond_reach_is_caught_not_nan():
 @pytest.mark.parametrize("scene,T", [("droplet", 0.5), ("bubble", 0.6)])
 def test_droplet_and_bubble(scene, T):
     """A droplet in almost empty vapour (T = 0.5: rho_g = 0.005, raised to the density floor)
-    and a bubble in liquid, auto step, thermostat on. Sanity: the inner phase survives (two
-    density peaks, liquid density near the binodal) and, for the droplet, the Laplace pressure
-    jump is positive (inside above outside)."""
+    and a bubble in liquid, auto step, thermostat on. Sanity: the inner phase survives (the
+    liquid density near the binodal) and, for the droplet, the Laplace
+    pressure jump is positive (inside above outside)."""
     held = {}
 
     def auto(batch):
@@ -272,10 +272,14 @@ def test_droplet_and_bubble(scene, T):
     params = SceneParameters(n_particles=200, temperature=T, equilibration_steps=0, steps=300,
                              sample_every=50, histogram_bins=40, seed=1)
     ds = run_scene(scene, params, device="cpu", on_batch=auto)
-    assert ds.status.item() == "ok", ds.failure_reason.item()
+    # two phases, but 200 particles hold no bulk plateau (docs/validation.md): no number
+    assert ds.status.item() == "no_plateau", ds.status_reason.item()
     rates, state = assert_healthy(held["batch"])
     assert ds.mean_temperature.isel(time=-1).item() == pytest.approx(T, rel=5e-3)
-    assert abs(ds.rho_liquid.item() - coexistence(T).rho_liquid) < 0.15
+    # the liquid holds most particles: the mode of the particle densities is the liquid's
+    hist = ds.density_histogram.values.ravel()
+    mode = ds.density_bin.values[np.argmax(hist)]
+    assert abs(mode - coexistence(T).rho_liquid) < 0.15
     assert ds.rho_inside.item() * (1 if scene == "droplet" else 2) > ds.rho_outside.item()
     if scene == "droplet":
         assert ds.pressure_jump.item() > 0

@@ -366,8 +366,7 @@ def test_dask_local_cluster(reference, tmp_path, monkeypatch):
 def test_quick_yaml_like_run_via_cli(tmp_path, capsys):
     """sweeps/quick.yaml, shrunk to test size: the opened dataset has the grid it asked for."""
     spec = yaml.safe_load((REPO / "sweeps" / "quick.yaml").read_text())
-    spec["scene"].update(n_particles=64, aspect_ratio=1.0)
-    spec.update(equilibration_steps=10, steps=20, sample_every=10)
+    spec.update(equilibration_steps=10, steps=20, sample_every=10)   # the geometry as shipped
     path = write(tmp_path / "quick_small.yaml", yaml.safe_dump(spec))
     out = tmp_path / "q"
     assert main(["run", str(path), "--out", str(out), "--device", "cpu", "--quiet"]) == 0

@@ -31,6 +31,9 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from .coexistence import STATUS_VALUES, VAPOUR_RESOLUTION, VAPOUR_STATUS_VALUES
+from .critical import CriticalPointFit, critical_point_fits, estimate_critical_point
+
 __all__ = [
     "STATUS_VALUES",
     "coexistence_table",
@@ -48,8 +51,6 @@ __all__ = [
     "analyze",
 ]
 
-#: The allowed values of the ``status`` variable.
-STATUS_VALUES = ("ok", "unstable", "not_separated", "pending")
 
 REPLICA = "replica"
 DENSITY_UNITS_DEFAULT = "reduced (m / l^d)"
@@ -200,39 +201,77 @@ def _set(da: xr.DataArray, units: str | None, long_name: str, **extra) -> xr.Dat
 # 1. coexistence table
 # ----------------------------------------------------------------------------------------
 
+def _phase_masks(ds: xr.Dataset) -> tuple[xr.DataArray, xr.DataArray]:
+    """Lazy (T, M, R) masks of the replicas whose liquid / vapour density is a result: status
+    (vapour_status) "ok" and a finite value. Files without ``vapour_status`` (written before
+    the vapour verdict existed) count a vapour only above VAPOUR_RESOLUTION x the floor."""
+    liquid = _ok_mask(ds, "rho_liquid")
+    if "vapour_status" in ds:
+        vapour = _status_eq(ds["vapour_status"], "ok") & np.isfinite(ds["rho_gas"])
+    else:
+        vapour = _ok_mask(ds, "rho_gas")
+        if "density_floor" in ds:
+            vapour = vapour & (ds["rho_gas"] >= VAPOUR_RESOLUTION * ds["density_floor"])
+    return liquid, vapour
+
+
+def _time_se(err: xr.DataArray, n: xr.DataArray, dim: str) -> xr.DataArray:
+    """Error of a replica mean from the replicas' own (time-block) errors: sqrt(sum e^2) / n."""
+    return (np.sqrt((err ** 2).sum(dim, skipna=True)) / n.where(n >= 1)).where(n >= 1)
+
+
 def _coexistence_lazy(ds: xr.Dataset) -> xr.Dataset:
     """The lazy (not yet computed) part of :func:`coexistence_table`."""
     r = _replica_dim(ds)
     units = _density_units(ds)
-    valid = _ok_mask(ds, "rho_liquid", "rho_gas")
-    rl = ds["rho_liquid"].where(valid)
-    rg = ds["rho_gas"].where(valid)
-    n = valid.sum(r)
+    liquid_ok, vapour_ok = _phase_masks(ds)
+    both = liquid_ok & vapour_ok
+    rl, rg = ds["rho_liquid"], ds["rho_gas"]
+    el = ds["rho_liquid_err"] if "rho_liquid_err" in ds else xr.full_like(rl, np.nan)
+    eg = ds["rho_gas_err"] if "rho_gas_err" in ds else xr.full_like(rg, np.nan)
     out = {}
-    for name, x, lname in (
-        ("rho_liquid", rl, "liquid coexistence density"),
-        ("rho_gas", rg, "gas coexistence density"),
-        ("diameter", (rl + rg) / 2, "coexistence diameter (rho_liquid + rho_gas) / 2"),
-        ("order_parameter", rl - rg, "order parameter rho_liquid - rho_gas"),
+    for name, x, err, mask, lname, who in (
+        ("rho_liquid", rl, el, liquid_ok, "liquid coexistence density", "status ok"),
+        ("rho_gas", rg, eg, vapour_ok, "vapour coexistence density", "vapour_status ok"),
+        ("diameter", (rl + rg) / 2, np.sqrt(el ** 2 + eg ** 2) / 2, both,
+         "coexistence diameter (rho_liquid + rho_gas) / 2", "both phases ok"),
+        ("order_parameter", rl - rg, np.sqrt(el ** 2 + eg ** 2), both,
+         "order parameter rho_liquid - rho_gas", "both phases ok"),
     ):
-        m, se = _mean_se(x, n, r)
-        out[name] = _set(m, units, f"mean {lname} over separated replicas")
-        out[name + "_se"] = _set(se, units, f"standard error of the mean {lname} "
-                                 "(std ddof=1 / sqrt(n_separated); NaN for n < 2)")
-    out["n_separated"] = _set(n.astype("int64"), "1",
-                              "number of replicas with status 'ok' (phase separated)")
+        n = mask.sum(r)
+        m, se = _mean_se(x.where(mask), n, r)
+        out[name] = _set(m, units, f"mean {lname} over the replicas with {who}")
+        out[name + "_se"] = _set(se, units, f"standard error of the mean {lname} over replicas "
+                                 "(std ddof=1 / sqrt(n); NaN for n < 2)")
+        out[name + "_se_time"] = _set(_time_se(err.where(mask), n, r), units,
+                                      f"standard error of the mean {lname} from the replicas' "
+                                      "own time-block errors, sqrt(sum err^2) / n")
+    out["n_ok"] = _set(liquid_ok.sum(r).astype("int32"), "1",
+                       "replicas whose liquid density is a result (status ok)")
+    out["n_vapour_resolved"] = _set(vapour_ok.sum(r).astype("int32"), "1",
+                                    "replicas whose vapour density is a result (vapour_status ok)")
+    out["n_both"] = _set(both.sum(r).astype("int32"), "1",
+                         "replicas with both densities results (diameter, order parameter)")
     if "status" in ds:
-        known = None
-        for st in ("unstable", "not_separated"):
+        known = _status_eq(ds["status"], "ok")
+        for st in STATUS_VALUES:
+            if st in ("ok", "pending"):
+                continue
             m = _status_eq(ds["status"], st)
-            known = m if known is None else (known | m)
-            out["n_" + st] = _set(m.sum(r).astype("int64"), "1",
+            known = known | m
+            out["n_" + st] = _set(m.sum(r).astype("int32"), "1",
                                   f"number of replicas with status '{st}'")
         # "pending", or no valid status at all (a point missing from a partial sweep)
-        pend = ~(known | _status_eq(ds["status"], "ok"))
-        out["n_pending"] = _set(pend.sum(r).astype("int64"), "1",
+        out["n_pending"] = _set((~known).sum(r).astype("int32"), "1",
                                 "number of replicas with status 'pending' (or missing)")
-    nrep = xr.zeros_like(n, dtype="int64") + ds.sizes[r]
+    if "vapour_status" in ds:
+        for st in VAPOUR_STATUS_VALUES:
+            if st in ("ok", "unstable", "pending"):   # counted as n_vapour_resolved / above
+                continue
+            out["n_vapour_" + st] = _set(
+                _status_eq(ds["vapour_status"], st).sum(r).astype("int32"), "1",
+                f"number of replicas with vapour_status '{st}'")
+    nrep = xr.zeros_like(liquid_ok.sum(r), dtype="int32") + ds.sizes[r]
     out["n_replicas"] = _set(nrep, "1", "number of replicas")
     table = xr.Dataset(out)
     if "density_floor" in ds:
@@ -251,19 +290,27 @@ def _finish_coexistence(table: xr.Dataset, ds_attrs: dict) -> xr.Dataset:
     table["rho_liquid_exact"] = _set(xr.DataArray(l, coords={"temperature": T}, dims=("temperature",)),
                                      units, "exact van der Waals binodal liquid density "
                                      "(NaN for T >= T_c)")
+    for name in ("rho_liquid", "rho_gas", "diameter", "order_parameter"):
+        se, st = table[name + "_se"], table[name + "_se_time"]
+        table[name + "_err"] = _set(xr.where(np.isfinite(se) & (se >= st.fillna(-1.0)), se, st),
+                                    units, f"quoted error of {name}: the larger of the standard "
+                                    "error over replicas (_se) and the one from the replicas' "
+                                    "time-block errors (_se_time)")
     for ph in ("liquid", "gas"):
         ex = table[f"rho_{ph}_exact"]
         table[f"rho_{ph}_rel_error"] = _set((table[f"rho_{ph}"] - ex) / ex, "1",
                                             f"relative deviation of the {ph} density from the "
                                             "exact binodal, (sim - exact) / exact")
-        table[f"rho_{ph}_rel_error_se"] = _set(table[f"rho_{ph}_se"] / abs(ex), "1",
-                                               f"standard error of rho_{ph}_rel_error")
+        table[f"rho_{ph}_rel_error_err"] = _set(table[f"rho_{ph}_err"] / abs(ex), "1",
+                                                f"quoted error of rho_{ph}_rel_error")
     Tc, rhoc, pc = exact_critical_point()
     table.attrs = {k: ds_attrs[k] for k in PROVENANCE_ATTRS if k in ds_attrs}
     table.attrs.update({
         "title": "warpvdw coexistence table",
         "T_c_exact": Tc, "rho_c_exact": rhoc, "p_c_exact": pc,
-        "comment": "means over replicas with status 'ok'; standard errors std(ddof=1)/sqrt(n)",
+        "comment": "liquid: means over replicas with status 'ok'; vapour: over replicas with "
+                   "vapour_status 'ok'; _se over replicas (std ddof=1 / sqrt(n)), _se_time from "
+                   "the replicas' time-block errors, _err the larger of the two",
     })
     if "temperature" in table.coords and "units" not in table["temperature"].attrs:
         table["temperature"].attrs.update(units=TEMPERATURE_UNITS_DEFAULT,
@@ -283,13 +330,17 @@ def coexistence_table(ds: xr.Dataset) -> xr.Dataset:
     -------
     xr.Dataset over (temperature, M), computed (numpy-backed, small), with
 
-    - ``rho_liquid``, ``rho_gas``: mean over the replicas with status "ok" [mass density];
-      NaN where no replica separated.
-    - ``rho_liquid_se``, ``rho_gas_se``: standard errors std(ddof=1)/sqrt(n); NaN for n < 2.
-    - ``diameter``, ``order_parameter`` (+ ``_se``): per-replica (rho_l + rho_g)/2 and
-      rho_l - rho_g averaged the same way (their errors include the l/g correlation).
-    - ``n_separated`` (status "ok"), ``n_unstable``, ``n_not_separated``, ``n_pending``,
-      ``n_replicas`` (integer counts).
+    - ``rho_liquid``: mean over the replicas with status "ok"; ``rho_gas``: over the replicas
+      with vapour_status "ok" [mass density]; NaN where none.
+    - ``*_se``: standard error over replicas, std(ddof=1)/sqrt(n), NaN for n < 2; ``*_se_time``:
+      from the replicas' own time-block errors (``rho_liquid_err``), sqrt(sum err^2)/n;
+      ``*_err``: the larger of the two (what the report, the figures and the fits use).
+    - ``diameter``, ``order_parameter`` (+ errors): per-replica (rho_l + rho_g)/2 and
+      rho_l - rho_g over the replicas with both phases "ok" (their errors include the l/g
+      correlation).
+    - ``n_ok``, ``n_vapour_resolved``, ``n_both``, ``n_<status>`` for every other status of
+      `warpvdw.coexistence.STATUS_VALUES`, ``n_vapour_<status>`` for floor_limited,
+      not_separated, no_plateau and not_equilibrated, ``n_replicas``.
     - ``rho_liquid_exact``, ``rho_gas_exact`` (temperature,): van der Waals binodal from
       ``warpvdw.eos``, NaN for T >= T_c.
     - ``rho_{liquid,gas}_rel_error`` (+ ``_se``): (sim - exact) / exact, dimensionless.
@@ -300,71 +351,8 @@ def coexistence_table(ds: xr.Dataset) -> xr.Dataset:
 
 
 # ----------------------------------------------------------------------------------------
-# 2. critical point from rectilinear diameters + scaling law
+# 2. critical point: warpvdw.critical (re-exported here)
 # ----------------------------------------------------------------------------------------
-
-@dataclasses.dataclass
-class CriticalPointFit:
-    """Result of :func:`estimate_critical_point`.
-
-    The model, fitted jointly to the diameter d(T) = (rho_l + rho_g)/2 and the order
-    parameter s(T) = rho_l - rho_g::
-
-        d(T) = rho_c + A (T_c - T)          (law of rectilinear diameters)
-        s(T) = B (T_c - T)^beta             (scaling law; beta = 1/2 mean field by default)
-
-    Uncertainties are 1 sigma from the curve_fit covariance (inflated by the reduced chi^2
-    when it exceeds 1, see ``covariance_scaled``).  Temperatures are reduced k_B T/epsilon,
-    densities reduced mass densities.
-    """
-
-    success: bool
-    message: str
-    M: float | None
-    T_c: float = math.nan
-    T_c_err: float = math.nan
-    rho_c: float = math.nan
-    rho_c_err: float = math.nan
-    A: float = math.nan
-    A_err: float = math.nan
-    B: float = math.nan
-    B_err: float = math.nan
-    beta: float = 0.5
-    beta_err: float = math.nan
-    beta_free: bool = False
-    chi2: float = math.nan
-    dof: int = 0
-    chi2_red: float = math.nan
-    weighted: bool = False
-    covariance_scaled: bool = False
-    n_temperatures: int = 0
-    n_points: int = 0
-    T_min_used: float = math.nan
-    T_max_used: float = math.nan
-    T_c_exact: float = math.nan
-    rho_c_exact: float = math.nan
-    covariance: np.ndarray | None = dataclasses.field(default=None, repr=False)
-    parameter_names: tuple = dataclasses.field(default=(), repr=False)
-
-    @property
-    def T_c_deviation_sigma(self) -> float:
-        """(T_c - T_c_exact) / T_c_err."""
-        return (self.T_c - self.T_c_exact) / self.T_c_err if self.T_c_err > 0 else math.nan
-
-    @property
-    def rho_c_deviation_sigma(self) -> float:
-        """(rho_c - rho_c_exact) / rho_c_err."""
-        return (self.rho_c - self.rho_c_exact) / self.rho_c_err if self.rho_c_err > 0 else math.nan
-
-    def to_dict(self) -> dict[str, Any]:
-        """Flat dict of scalars (no covariance), for CSV rows and netCDF attributes."""
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-             if f.name not in ("covariance", "parameter_names")}
-        d["M"] = "all" if self.M is None else self.M
-        d["T_c_deviation_sigma"] = self.T_c_deviation_sigma
-        d["rho_c_deviation_sigma"] = self.rho_c_deviation_sigma
-        return d
-
 
 def _fill_sigma(sig: np.ndarray, scale: np.ndarray | None = None):
     """Replace missing/non-positive standard errors by the median of the others.
@@ -384,137 +372,6 @@ def _fill_sigma(sig: np.ndarray, scale: np.ndarray | None = None):
         else:
             sig[~good] = np.median(sig[good])
     return sig, True
-
-
-def estimate_critical_point(table: xr.Dataset, M: float | None = None, *,
-                            beta: float = 0.5, fit_beta: bool = False,
-                            T_min: float | None = None, T_max: float | None = None,
-                            min_separated: int = 1,
-                            inflate_by_chi2: bool = True) -> CriticalPointFit:
-    """Estimate (T_c, rho_c) from a coexistence table.
-
-    Fits, with ``scipy.optimize.curve_fit`` weighted by the standard errors, the law of
-    rectilinear diameters (rho_l + rho_g)/2 = rho_c + A (T_c - T) jointly with the scaling
-    law rho_l - rho_g = B (T_c - T)^beta over the temperatures with at least
-    ``min_separated`` separated replicas.
-
-    Parameters
-    ----------
-    table : output of :func:`coexistence_table` (dims temperature, M).
-    M : gradient coefficient to fit (nearest value in the table); ``None`` pools all M
-        (every (T, M) point is one datum).
-    beta : critical exponent, fixed at the mean-field 1/2 unless ``fit_beta``.
-    fit_beta : also fit beta (starting at ``beta``), bounded to (0.05, 1.5).
-    T_min, T_max : restrict the fitted temperature range (the scaling law is asymptotic).
-    min_separated : minimum replicas with status "ok" for a (T, M) point to be used.
-    inflate_by_chi2 : multiply the covariance by chi^2/dof when it exceeds 1 (errors then
-        reflect the scatter about the model as well as the replica standard errors).
-
-    Returns
-    -------
-    CriticalPointFit with T_c, rho_c, A, B (and beta) with 1-sigma uncertainties, the
-    goodness of fit and the exact van der Waals values (T_c_exact = 32/27 for a=2, b=0.5).
-    ``success`` is False (with a ``message``) if there are too few temperatures.
-    """
-    from scipy.optimize import curve_fit
-
-    Tc_ex, rhoc_ex, _ = exact_critical_point()
-    sub = table
-    Mval = None
-    if M is not None and "M" in table.dims:
-        sub = table.sel(M=M, method="nearest")
-        Mval = float(sub["M"])
-    names = ("T_c", "rho_c", "A", "B") + (("beta",) if fit_beta else ())
-    res = CriticalPointFit(success=False, message="", M=Mval, beta=beta, beta_free=fit_beta,
-                           T_c_exact=Tc_ex, rho_c_exact=rhoc_ex, parameter_names=names)
-
-    T, sub_b = xr.broadcast(sub["temperature"], sub["diameter"])
-    T = np.asarray(T, dtype=float).ravel()
-    d = np.asarray(sub["diameter"].broadcast_like(sub_b), dtype=float).ravel()
-    sd = np.asarray(sub["diameter_se"].broadcast_like(sub_b), dtype=float).ravel()
-    s = np.asarray(sub["order_parameter"].broadcast_like(sub_b), dtype=float).ravel()
-    ss = np.asarray(sub["order_parameter_se"].broadcast_like(sub_b), dtype=float).ravel()
-    nsep = np.asarray(sub["n_separated"].broadcast_like(sub_b), dtype=float).ravel()
-    use = np.isfinite(T) & np.isfinite(d) & np.isfinite(s) & (s > 0) & (nsep >= min_separated)
-    if T_min is not None:
-        use &= T >= T_min
-    if T_max is not None:
-        use &= T <= T_max
-    T, d, sd, s, ss = T[use], d[use], sd[use], s[use], ss[use]
-    nT = len(np.unique(T))
-    res.n_temperatures, res.n_points = nT, int(use.sum())
-    npar = len(names)
-    need_T = 4 if fit_beta else 3
-    if nT < need_T or 2 * len(T) <= npar:
-        res.message = (f"need separated points at >= {need_T} temperatures for the fit, "
-                       f"have {nT}")
-        return res
-    res.T_min_used, res.T_max_used = float(T.min()), float(T.max())
-
-    # initial guess: s^(1/beta) is linear in T with root at T_c
-    y = s ** (1.0 / beta)
-    a1, a0 = np.polyfit(T, y, 1)
-    Tmax = T.max()
-    span = max(T.max() - T.min(), 1e-3 * abs(Tmax) + 1e-12)
-    Tc0 = -a0 / a1 if a1 < 0 else Tmax + 0.1 * span
-    if not np.isfinite(Tc0) or Tc0 <= Tmax:
-        Tc0 = Tmax + 0.1 * span
-    B0 = max(np.median(s / (Tc0 - T) ** beta), 1e-12)
-    A0, rc0 = np.polyfit(Tc0 - T, d, 1)
-    p0 = [Tc0, rc0, A0, B0] + ([beta] if fit_beta else [])
-    lo = [Tmax + 1e-9 * max(abs(Tmax), 1.0), -np.inf, -np.inf, 0.0] + ([0.05] if fit_beta else [])
-    hi = [np.inf, np.inf, np.inf, np.inf] + ([1.5] if fit_beta else [])
-    p0[0] = max(p0[0], lo[0] * (1 + 1e-6) + 1e-9)
-
-    def model(_x, Tc, rc, A, B, bet=beta):
-        dT = Tc - T
-        return np.concatenate([rc + A * dT, B * np.clip(dT, 0.0, None) ** bet])
-
-    ydata = np.concatenate([d, s])
-    sigma, weighted = _fill_sigma(np.concatenate([sd, ss]))
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            popt, pcov = curve_fit(model, np.arange(len(ydata)), ydata, p0=p0, sigma=sigma,
-                                   absolute_sigma=weighted, bounds=(lo, hi), maxfev=20000)
-    except Exception as exc:  # pragma: no cover - defensive
-        res.message = f"curve_fit failed: {exc}"
-        return res
-    resid = ydata - model(None, *popt)
-    chi2 = float(np.sum((resid / sigma) ** 2)) if weighted else float(np.sum(resid ** 2))
-    dof = len(ydata) - npar
-    res.chi2, res.dof = chi2, dof
-    res.chi2_red = chi2 / dof if dof > 0 else math.nan
-    res.weighted = weighted
-    if weighted and inflate_by_chi2 and dof > 0 and res.chi2_red > 1:
-        pcov = pcov * res.chi2_red
-        res.covariance_scaled = True
-    perr = np.sqrt(np.clip(np.diag(pcov), 0, None))
-    for name, v, e in zip(names, popt, perr):
-        setattr(res, name, float(v))
-        setattr(res, name + "_err", float(e))
-    res.covariance = pcov
-    res.success = True
-    at_bound = abs(popt[0] - lo[0]) < 1e-6 * max(abs(lo[0]), 1.0)
-    res.message = "ok" + ("; T_c at its lower bound (highest separated temperature)"
-                          if at_bound else "")
-    return res
-
-
-def critical_point_fits(table: xr.Dataset, **kwargs) -> list[CriticalPointFit]:
-    """:func:`estimate_critical_point` for every M separately, then pooled over M (last).
-
-    ``kwargs`` are passed on.  Returns a list of :class:`CriticalPointFit`.
-    """
-    fits = []
-    if "M" in table.dims and table.sizes["M"] > 1:
-        for m in table["M"].values:
-            fits.append(estimate_critical_point(table, M=float(m), **kwargs))
-    elif "M" in table.dims:
-        fits.append(estimate_critical_point(table, M=float(table["M"].values[0]), **kwargs))
-        return fits
-    fits.append(estimate_critical_point(table, M=None, **kwargs))
-    return fits
 
 
 # ----------------------------------------------------------------------------------------
@@ -964,22 +821,6 @@ def _sanitize_attrs(obj):
     return obj
 
 
-def _status_points(table: xr.Dataset, status: str) -> list[tuple[float, float, int, int]]:
-    """[(T, M, count, n_replicas)] where some replicas have the given status."""
-    key = "n_" + status
-    if key not in table:
-        return []
-    c = table[key].transpose("temperature", "M")
-    n = table["n_replicas"].transpose("temperature", "M")
-    out = []
-    for i, T in enumerate(table["temperature"].values):
-        for j, M in enumerate(table["M"].values):
-            k = int(c.values[i, j])
-            if k > 0:
-                out.append((float(T), float(M), k, int(n.values[i, j])))
-    return out
-
-
 def _to_csv(obj: xr.Dataset, path: str) -> str:
     df = obj.to_dataframe()
     df.to_csv(path)
@@ -1091,6 +932,7 @@ def analyze(ds: xr.Dataset, out_dir: str | os.PathLike, *, fit_beta: bool = Fals
 
         figs["phase_diagram"] = os.path.join(out_dir, "phase_diagram.png")
         F.phase_diagram(table, fit=main_fit if (main_fit and main_fit.success) else None,
+                        refused=main_fit.message if (main_fit and not main_fit.success) else None,
                         path=figs["phase_diagram"])
         if hist is not None:
             figs["density_histograms"] = os.path.join(out_dir, "density_histograms.png")
@@ -1104,12 +946,59 @@ def analyze(ds: xr.Dataset, out_dir: str | os.PathLike, *, fit_beta: bool = Fals
         for k, v in figs.items():
             paths[k + "_png"] = v
 
-    # --- report
+    # --- summary (printed by `warpvdw analyze`) and report
+    sp = os.path.join(out_dir, "summary.txt")
+    with open(sp, "w", encoding="utf-8") as fh:
+        fh.write("\n".join(summary_lines(table, fits)) + "\n")
+    paths["summary_txt"] = sp
     rp = os.path.join(out_dir, "report.md")
     with open(rp, "w", encoding="utf-8") as fh:
         fh.write(_report(ds, table, fits, itab, therm, hist, figs, paths, out_dir))
     paths["report_md"] = rp
     return paths
+
+
+def _verdict_counts(table: xr.Dataset, T, M) -> tuple[str, str]:
+    """('ok 3, no_plateau 1', 'ok 2, floor_limited 2') for one (T, M) point: the replicas by
+    status and by vapour_status (unstable and pending replicas are in the first only)."""
+    r = table.sel(temperature=T, M=M)
+    liquid = [("ok", int(r.n_ok))] + [(st, int(r["n_" + st])) for st in STATUS_VALUES
+                                      if st != "ok" and "n_" + st in r]
+    vapour = [("ok", int(r.n_vapour_resolved))] + [
+        (st, int(r["n_vapour_" + st])) for st in VAPOUR_STATUS_VALUES if "n_vapour_" + st in r]
+
+    def text(items):
+        return ", ".join(f"{name} {k}" for name, k in items if k) or "–"
+
+    return text(liquid), text(vapour)
+
+
+def summary_lines(table: xr.Dataset, fits) -> list[str]:
+    """What a sweep gave, in a few lines: trusted points, what was not resolved, the critical
+    point or why it was refused."""
+    n_pts = table.sizes["temperature"] * table.sizes["M"]
+    liquid = int((table["n_ok"] > 0).sum())
+    vapour = int((table["n_vapour_resolved"] > 0).sum())
+    lines = [f"liquid density trusted at {liquid} of {n_pts} (T, M) points, vapour at {vapour}"]
+    floor = float(table["density_floor"]) if "density_floor" in table else math.nan
+    if "n_vapour_floor_limited" in table and int(table["n_vapour_floor_limited"].sum()):
+        lines.append(f"vapour below {VAPOUR_RESOLUTION:g} x the density floor m W(0, h) = "
+                     f"{floor:.4g} (not resolved) in {int(table['n_vapour_floor_limited'].sum())} "
+                     "replicas: lighter particles, a longer h or adaptive_h resolve it")
+    for st in STATUS_VALUES:
+        if st != "ok" and "n_" + st in table and int(table["n_" + st].sum()):
+            lines.append(f"{int(table['n_' + st].sum())} replicas {st}")
+    for f in fits:
+        if f.beta_free:
+            continue
+        who = "all M" if f.M is None else f"M = {f.M:g}"
+        if f.success:
+            lines.append(f"critical point ({who}): T_c = {format_estimate(f.T_c, f.T_c_err, 5)}, "
+                         f"rho_c = {format_estimate(f.rho_c, f.rho_c_err, 5)} (exact "
+                         f"{f.T_c_exact:.6g}, {f.rho_c_exact:.6g}); {f.model}")
+        else:
+            lines.append(f"critical point ({who}): {f.message}")
+    return lines
 
 
 def _report(ds, table, fits, itab, therm, hist, figs, paths, out_dir) -> str:
@@ -1121,68 +1010,69 @@ def _report(ds, table, fits, itab, therm, hist, figs, paths, out_dir) -> str:
                        [[k, f"`{attrs.get(k, '–')}`"] for k in PROVENANCE_ATTRS]))
     dims = ", ".join(f"{k} = {v}" for k, v in ds.sizes.items())
     L.append(f"\nDimensions: {dims}.\n")
+    L.append("## Summary\n")
+    L += [f"- {line}" for line in summary_lines(table, fits)]
+    L.append("")
 
     # status
-    L.append("## Status of the sweep points\n")
-    nrep = int(table["n_replicas"].sum())
-    counts = {"ok": int(table["n_separated"].sum())}
-    for st in ("not_separated", "unstable", "pending"):
-        if "n_" + st in table:
-            counts[st] = int(table["n_" + st].sum())
-    L.append(_md_table(["status", "replicas"],
-                       [[k, f"{v} / {nrep}"] for k, v in counts.items()]))
+    L.append("## Verdicts\n")
+    L.append("A replica's liquid density is a result only when it is `ok`: separated, with a "
+             "bulk plateau, stationary over the averaging window. The vapour is judged on its "
+             f"own (`vapour_status`); `floor_limited` means below {VAPOUR_RESOLUTION:g} x the "
+             "density floor m W(0, h), where a vapour particle has too few neighbours to be "
+             "an SPH fluid. See docs/validation.md.\n")
+    rows = []
+    for T in table["temperature"].values:
+        for M in table["M"].values:
+            liq, vap = _verdict_counts(table, T, M)
+            rows.append([_fmt(T), _fmt(M), liq, vap])
+    L.append(_md_table(["T", "M", "replicas by status (liquid)", "vapour"], rows))
     L.append("")
-    complete = "complete" if counts.get("pending", 0) == 0 else "**partial**"
+    complete = "complete" if int(table.get("n_pending", xr.DataArray(0)).sum()) == 0 \
+        else "**partial**"
     L.append(f"The sweep is {complete}.\n")
-    for st, text in (("pending", "Pending (not yet run)"), ("unstable", "Unstable"),
-                     ("not_separated", "Not phase separated")):
-        pts = _status_points(table, st)
-        if pts:
-            L.append(f"{text} points (T, M: replicas):\n")
-            L.append(", ".join(f"(T={T:.4g}, M={M:.4g}: {k}/{n})" for T, M, k, n in pts) + "\n")
-        elif "n_" + st in table:
-            L.append(f"{text}: none.\n")
 
     # coexistence
     L.append("## Coexistence densities\n")
-    L.append(f"Means over separated replicas ± standard error (std ddof=1 / sqrt(n)); exact "
-             f"van der Waals binodal from `warpvdw.eos` (T_c = {Tc_ex:.6g}, rho_c = {rhoc_ex:.6g}). "
-             f"Full table: [coexistence.csv](coexistence.csv).\n")
+    L.append("Mean over the replicas whose phase is a result ± the quoted error: the larger "
+             "of the standard error over replicas and the one from the replicas' own "
+             "time-block errors (columns `_se`, `_se_time`, `_err` of "
+             "[coexistence.csv](coexistence.csv)). – : no replica gave a result. Exact van der "
+             f"Waals binodal from `warpvdw.eos` (T_c = {Tc_ex:.6g}, rho_c = {rhoc_ex:.6g}).\n")
     rows = []
     for T in table["temperature"].values:
         for M in table["M"].values:
             r = table.sel(temperature=T, M=M)
-            rows.append([_fmt(T), _fmt(M), f"{int(r.n_separated)}/{int(r.n_replicas)}",
-                         _fmt(r.rho_gas, r.rho_gas_se), _fmt(r.rho_gas_exact),
-                         _fmt(r.rho_liquid, r.rho_liquid_se), _fmt(r.rho_liquid_exact),
-                         _fmt(100 * r.rho_gas_rel_error, None, 3),
-                         _fmt(100 * r.rho_liquid_rel_error, None, 3)])
-    L.append(_md_table(["T", "M", "separated", "rho_gas", "exact", "rho_liquid", "exact",
-                        "gas err %", "liquid err %"], rows))
+            rows.append([_fmt(T), _fmt(M), f"{int(r.n_ok)}/{int(r.n_replicas)}",
+                         _fmt(r.rho_liquid, r.rho_liquid_err), _fmt(r.rho_liquid_exact),
+                         _fmt(100 * r.rho_liquid_rel_error, 100 * r.rho_liquid_rel_error_err, 3),
+                         f"{int(r.n_vapour_resolved)}/{int(r.n_replicas)}",
+                         _fmt(r.rho_gas, r.rho_gas_err), _fmt(r.rho_gas_exact),
+                         _fmt(100 * r.rho_gas_rel_error, 100 * r.rho_gas_rel_error_err, 3)])
+    L.append(_md_table(["T", "M", "liquid ok", "rho_liquid", "exact", "liquid err %",
+                        "vapour ok", "rho_gas", "exact", "gas err %"], rows))
     L.append("")
+    if "density_floor" in table:
+        L.append(f"Density floor m W(0, h) = {float(table['density_floor']):.4g}; a vapour "
+                 f"counts from {VAPOUR_RESOLUTION * float(table['density_floor']):.4g} up.\n")
     if "phase_diagram" in figs:
         L.append("![phase diagram](phase_diagram.png)\n")
 
     # critical point
     L.append("## Critical point\n")
-    L.append("Joint weighted fit of the rectilinear diameter (rho_l + rho_g)/2 = rho_c + A (T_c - T) "
-             "and the scaling law rho_l - rho_g = B (T_c - T)^beta "
+    L.append("Joint weighted fit of the diameter and the order parameter of the temperatures "
+             "where both phases are results, or a refusal with its reason "
              "([critical_point.csv](critical_point.csv)).\n")
     rows = []
     for f in fits:
-        rows.append(["all" if f.M is None else _fmt(f.M), "free" if f.beta_free else "fixed",
+        rows.append(["all" if f.M is None else _fmt(f.M), f.model,
                      _fmt(f.T_c, f.T_c_err, 5), _fmt(f.rho_c, f.rho_c_err, 5),
                      _fmt(f.beta, f.beta_err if f.beta_free else None),
                      _fmt(f.chi2_red, None, 3), str(f.n_temperatures),
                      _fmt(f.T_c_deviation_sigma, None, 2), f.message])
-    L.append(_md_table(["M", "beta", "T_c", "rho_c", "beta value", "chi2/dof", "n_T",
-                        "(T_c - exact)/sigma", "note"], rows))
+    L.append(_md_table(["M", "model", "T_c", "rho_c", "beta", "chi2/dof", "n_T",
+                        "(T_c - exact)/sigma", "verdict"], rows))
     L.append(f"\nExact: T_c = {Tc_ex:.6g} (32/27), rho_c = {rhoc_ex:.6g}, p_c = {pc_ex:.6g}.\n")
-    if any(f.success and f.chi2_red > 3 for f in fits):
-        L.append("chi2/dof >> 1: the scatter about the model exceeds the replica errors (the "
-                 "uncertainties above are inflated by sqrt(chi2/dof)). The scaling law is "
-                 "asymptotic (corrections of order (T_c - T)/T_c), so far-from-critical "
-                 "temperatures bias T_c; restrict the range with `T_min` / `--t-min`.\n")
 
     # histograms
     if "density_histograms" in figs:

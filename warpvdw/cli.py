@@ -72,6 +72,12 @@ def cmd_scene(args) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from .scenes import bulk_geometry_problems
+
+    geometry = bulk_geometry_problems(args.name, params, [params.temperature], [params.M])
+    if geometry:
+        print(f"error: scene parameters: {geometry[0]}", file=sys.stderr)
+        return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     observers = []
@@ -96,14 +102,26 @@ def cmd_scene(args) -> int:
 
 
 def _print_summary(ds) -> None:
+    """Verdict counts, the trusted densities and what was not resolved."""
     import numpy as np
 
-    st = ds.status.values.ravel()
-    print(f"replicas: {st.size}, ok: {(st == 'ok').sum()}, not_separated: "
-          f"{(st == 'not_separated').sum()}, unstable: {(st == 'unstable').sum()}")
+    st = np.asarray(ds.status.values).astype(str).ravel()
+    counts = ", ".join(f"{k}: {int((st == k).sum())}" for k in dict.fromkeys(st))
+    print(f"replicas: {st.size} ({counts})")
+    floor = float(ds.density_floor)
     if (st == "ok").any():
-        print(f"rho_liquid = {np.nanmean(ds.rho_liquid.values):.4f}, rho_gas = "
-              f"{np.nanmean(ds.rho_gas.values):.4f} (density floor {float(ds.density_floor):.4f})")
+        print(f"rho_liquid = {np.nanmean(ds.rho_liquid.values):.4f} (mean of the ok replicas)")
+    vs = np.asarray(ds.vapour_status.values).astype(str).ravel()
+    if (vs == "ok").any():
+        print(f"rho_gas = {np.nanmean(ds.rho_gas.values):.4f} ({int((vs == 'ok').sum())} "
+              f"replicas with a resolved vapour; density floor {floor:.4f})")
+    else:
+        print(f"rho_gas: not resolved in any replica ({', '.join(sorted(set(vs)))}; density "
+              f"floor m W(0, h) = {floor:.4f})")
+    reasons = [r for r in np.asarray(ds.status_reason.values).astype(str).ravel() if r]
+    if reasons:
+        print(f"why not: {reasons[0]}" + (f" (and {len(reasons) - 1} more, see status_reason)"
+                                           if len(reasons) > 1 else ""))
 
 
 def cmd_validate(args) -> int:
@@ -148,6 +166,7 @@ def cmd_analyze(args) -> int:
     paths = analyze(ds, args.out)
     for name, p in paths.items():
         print(f"{name}: {p}")
+    print(Path(paths["summary_txt"]).read_text(), end="")
     return 0
 
 

@@ -48,8 +48,9 @@ from typing import Annotated, Any, Literal, Optional, Union
 import yaml
 from pydantic import BaseModel, ConfigDict, Discriminator, Tag, ValidationError, create_model
 
+from .coexistence import window_problems
 from .params import Effects, Physics
-from .scenes import SCENES, SceneParameters
+from .scenes import SCENES, SceneParameters, bulk_geometry_problems, resolve_geometry
 
 # van der Waals constants of the default fluid (DESIGN.md): b sets close packing rho b < 1.
 _FLUID = Physics()
@@ -356,7 +357,7 @@ class _Checker:
         if value is None or not self.valid(loc):
             return False
         if not _is_num(value) or (integer and not isinstance(value, int)):
-            self.add(loc, value, "an integer" if integer else "a number")
+            self.add(loc, value, allowed or ("an integer" if integer else "a number"))
             return False
         ok = math.isfinite(value)
         ok = ok and (gt is None or value > gt) and (ge is None or value >= ge)
@@ -460,7 +461,10 @@ def _check_scene_values(v: dict, chk: _Checker, prefix: tuple, scene: str | None
         return prefix + (k,)
 
     ok = {}
-    ok["n_particles"] = chk.number(loc("n_particles"), v["n_particles"], ge=1, integer=True)
+    # "auto": sized for its temperatures (warpvdw.scenes.resolve_geometry), >= 2H by construction
+    auto_size = v["n_particles"] == "auto"
+    ok["n_particles"] = auto_size or chk.number(loc("n_particles"), v["n_particles"], ge=1,
+                                                integer=True, allowed="an integer >= 1 or 'auto'")
     ok["mean_density"] = chk.number(
         loc("mean_density"), v["mean_density"], gt=0, lt=1.0 / B_EXCLUDED,
         allowed=f"0 < mean_density < 1/b = {1 / B_EXCLUDED:g} (rho b < 1: beyond close packing "
@@ -525,7 +529,7 @@ def _check_scene_values(v: dict, chk: _Checker, prefix: tuple, scene: str | None
 
     # periodic box >= twice the largest support radius in every direction
     need = ("n_particles", "mean_density", "aspect_ratio", "dim", "mass", "h", "H", "box")
-    if all(ok.get(k, True) for k in need):
+    if all(ok.get(k, True) for k in need) and not (auto_size and box is None):
         lengths = _box_lengths(v)
         adaptive = bool(v.get("adaptive_h")) or bool(effects.get("adaptive_h"))
         cohesion = effects.get("cohesion", True)
@@ -762,6 +766,13 @@ def parse_sweep(text: str, source: str = "sweep", path: str | None = None) -> Sw
     box = values.get("box")
     params = SceneParameters(**{**values, "box": tuple(box) if box is not None else None,
                                 **run_vals, "temperature": temps[0], "M": Ms[0]})
+    # one geometry for the whole grid: sized for (or checked at) its widest interfaces
+    params = resolve_geometry(model.scene.name, params, temps, Ms)
+    geometry = bulk_geometry_problems(model.scene.name, params, temps, Ms)
+    if geometry:
+        raise ConfigError([f"scene.{p}" for p in geometry], source)
+    for w in window_problems(params):
+        warnings.warn(f"{source}: {w}", SweepWarning, stacklevel=3)
     cluster = None
     if model.cluster is not None:
         cluster = Cluster(**model.cluster.model_dump())

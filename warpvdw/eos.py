@@ -321,6 +321,39 @@ class VanDerWaals:
         y = 1.0 - rho * self.b
         return _out(self.kb * T * (np.log(rho / y) + 1.0 / y) - 2.0 * self.a * rho)
 
+    def free_energy_density(self, rho, T):
+        """Helmholtz free energy per unit volume (energy/volume), up to a term linear in rho:
+        f = rho kb T ln(rho / (1 - rho b)) - a rho^2, so that df/drho = `chemical_potential`."""
+        rho = np.asarray(rho, dtype=np.float64)
+        T = np.asarray(T, dtype=np.float64)
+        return _out(rho * self.kb * T * np.log(rho / (1.0 - rho * self.b)) - self.a * rho * rho)
+
+    def square_gradient_width(self, T, K: float) -> float:
+        """Interface width of square-gradient theory with gradient coefficient K, in the tanh
+        convention of eq. (4), w = (rho_l - rho_g) / (2 max |drho/dx|) (length).
+
+        The planar profile of the functional int [f(rho) + (K/2) |grad rho|^2] dV obeys
+        (K/2) (drho/dx)^2 = domega(rho) = f(rho) - f(rho_g) - mu_sat (rho - rho_g), so the
+        steepest slope is sqrt(2 max domega / K). For a tanh profile w is exactly its width.
+        Requires 0 < T < T_c and K > 0 (energy x length^2 x volume / mass^2)."""
+        from scipy.optimize import minimize_scalar
+
+        K = _check_positive("K", K)
+        c = self.coexistence(float(T))
+        rg, rl = float(c.rho_gas), float(c.rho_liquid)
+        mu = float(self.chemical_potential(rg, T))
+        f_g = float(self.free_energy_density(rg, T))
+
+        def minus_domega(rho):
+            return -(float(self.free_energy_density(rho, T)) - f_g - mu * (rho - rg))
+
+        grid = np.linspace(rg, rl, 257)[1:-1]
+        k = int(np.argmin([minus_domega(r) for r in grid]))
+        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+        best = minimize_scalar(minus_domega, bounds=(lo, hi), method="bounded",
+                               options={"xatol": 1e-12 * rl})
+        return (rl - rg) / (2.0 * math.sqrt(2.0 * -best.fun / K))
+
     # ----------------------------------------------------------------- critical point
     @property
     def critical_temperature(self) -> float:

@@ -63,15 +63,21 @@ def _exact_curves(T_lo: float, n: int = 200):
 
 
 def phase_diagram(table: xr.Dataset, fit=None, *, path=None, ax=None, T_lo: float | None = None,
-                  show_spinodal: bool = True, title: str | None = None) -> Figure:
+                  show_spinodal: bool = True, title: str | None = None,
+                  refused: str | None = None) -> Figure:
     """Temperature-density phase diagram (as the paper's figures 1 right and 5).
 
     Exact van der Waals binodal (solid) and spinodal (dashed) from ``warpvdw.eos``, the
-    exact critical point (star), and the simulated coexistence densities of ``table``
+    exact critical point (star), and the trusted coexistence densities of ``table``
     (:func:`warpvdw.analysis.coexistence_table`, dims temperature, M): one marker per M,
-    horizontal error bars = standard errors.  ``fit`` (a
-    :class:`~warpvdw.analysis.CriticalPointFit`) adds the fitted critical point with its
-    1-sigma errors.  x: mass density, y: reduced temperature.
+    filled for the liquid, open for the vapour, horizontal error bars = the quoted errors.
+    What is not a result is shown as such: the density floor m W(0, h) and the vapour
+    resolution limit (vertical lines), grey "<" at the limit where the vapour was
+    floor-limited, grey "x" on the right edge at temperatures below T_c without a trusted
+    liquid; the legend counts them. ``fit`` (a successful
+    :class:`~warpvdw.critical.CriticalPointFit`) adds the fitted critical point with its
+    1-sigma errors; ``refused`` (the reason of a refused fit) is written in a corner instead.
+    x: mass density, y: reduced temperature.
     """
     fig = ax.figure if ax is not None else new_figure()
     ax = ax if ax is not None else fig.add_subplot(111)
@@ -91,28 +97,62 @@ def phase_diagram(table: xr.Dataset, fit=None, *, path=None, ax=None, T_lo: floa
         sub = table.sel(M=M) if M is not None else table
         T = np.asarray(sub["temperature"].values, float)
         lab = f"M = {float(M):g}" if M is not None else "simulation"
-        first = True
-        for ph in ("gas", "liquid"):
+        for ph in ("liquid", "gas"):
             x = np.asarray(sub[f"rho_{ph}"].values, float)
-            xe = np.asarray(sub[f"rho_{ph}_se"].values, float)
+            err = sub[f"rho_{ph}_err"] if f"rho_{ph}_err" in sub else sub[f"rho_{ph}_se"]
+            xe = np.asarray(err.values, float)
             m = np.isfinite(x)
             if not m.any():
                 continue
+            name = "liquid" if ph == "liquid" else "vapour"
             ax.errorbar(x[m], T[m], xerr=np.where(np.isfinite(xe[m]), xe[m], 0.0),
                         fmt=_MARKERS[k % len(_MARKERS)], color=cmap[k], ms=5, capsize=2,
                         mfc="none" if ph == "gas" else cmap[k],
-                        label=lab if first else None)
-            first = False
+                        label=f"{lab}, {name} ({int(m.sum())} T)")
+    _mark_unresolved(ax, table, Tc)
     if fit is not None and getattr(fit, "success", False):
         ax.errorbar([fit.rho_c], [fit.T_c], xerr=[fit.rho_c_err], yerr=[fit.T_c_err],
                     fmt="r*", ms=10, capsize=3,
                     label=f"fit: T_c = {fit.T_c:.4g} ± {fit.T_c_err:.2g}")
+    elif refused:
+        ax.text(0.02, 0.02, "critical fit refused:\n" + _wrap(refused, 60), transform=ax.transAxes,
+                fontsize=6, va="bottom", ha="left", color="0.3")
     ax.set_xlabel(r"mass density $\rho$")
     ax.set_ylabel(r"temperature $k_B T/\epsilon$")
     ax.set_title(title or "Liquid-vapour coexistence")
     _legend(ax, fontsize=7, loc="lower center")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _wrap(text: str, width: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
+
+
+def _mark_unresolved(ax, table: xr.Dataset, Tc: float) -> None:
+    """Floor lines and markers for the (T, M) points without a trusted liquid or vapour."""
+    floor = float(table["density_floor"]) if "density_floor" in table else np.nan
+    if np.isfinite(floor):
+        limit = A.VAPOUR_RESOLUTION * floor
+        ax.axvline(floor, color="0.5", ls="--", lw=0.9, label=f"density floor m W(0, h) = {floor:.3g}")
+        ax.axvline(limit, color="0.5", ls=":", lw=0.9,
+                   label=f"vapour resolved above {A.VAPOUR_RESOLUTION:g} x floor")
+    T = np.asarray(table["temperature"].values, float)
+    n_ok = np.asarray(table["n_ok"].transpose("temperature", ...).values).reshape(len(T), -1)
+    n_vap = np.asarray(table["n_vapour_resolved"].transpose("temperature", ...).values).reshape(len(T), -1)
+    below = (T < Tc)[:, None] & np.ones_like(n_ok, bool)
+    no_liquid = below & (n_ok == 0)
+    if no_liquid.any():
+        Ts = T[no_liquid.any(axis=1)]
+        ax.plot(np.full(Ts.shape, ax.get_xlim()[1] * 0.98), Ts, "x", color="0.4", ms=6,
+                label=f"no trusted liquid: {int(no_liquid.sum())} (T, M) points")
+    unresolved = below & (n_ok > 0) & (n_vap == 0)
+    if unresolved.any() and np.isfinite(floor):
+        Ts = T[unresolved.any(axis=1)]
+        ax.plot(np.full(Ts.shape, A.VAPOUR_RESOLUTION * floor), Ts, "<", color="0.4", ms=5,
+                mfc="none", label=f"vapour not resolved: {int(unresolved.sum())} (T, M) points")
 
 
 def _legend(ax, **kw):

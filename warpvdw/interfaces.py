@@ -46,8 +46,11 @@
   sum S(k) over k != 0, from the power spectrum S(k) of the SPH density field on a grid,
   at every sample: ``domain_size`` over ``time``.
 
-Time averages are over the second half of the samples (index >= n // 2). Replicas that are not
-running (frozen by the health check) get NaN. Everything is NumPy float64 on ``batch.state()``
+Time averages are over the averaging window, the second half of the samples (index >= n // 2;
+the slab and droplet observers sample only there). Replicas that are not running (frozen by
+the health check) get NaN. With ``pressure_tensor: false`` in the scene parameters the pair
+virial is not computed (its cost grows with the neighbour count, about 0.3 s a replica a
+sample at 3600 particles and 700 neighbours): pressures and tensions are then NaN. Everything is NumPy float64 on ``batch.state()``
 and the stored rate arrays of the last rate evaluation (no extra rate evaluation, so the
 trajectory is untouched). The slab observer works in 2D and 3D; the droplet and quench
 observers are 2D only and raise NotImplementedError in 3D.
@@ -68,6 +71,8 @@ from scipy.optimize import curve_fit
 from scipy.spatial import cKDTree
 
 from .kernels import lucy_normalisation
+from .measurement import Measurement
+from .timeseries import averaging_window_start
 
 __all__ = [
     "observers_for",
@@ -87,17 +92,14 @@ __all__ = [
     "particle_virial",
     "field_pressure",
     "grid_density",
+    "replica_fields",
     "disc_radius",
     "domain_size",
 ]
 
 PROFILE_BINS = 128
-
-
-def _measurement():
-    from .runner import Measurement
-
-    return Measurement
+#: Grid spacing of the sampled SPH density field, in units of h.
+FIELD_SPACING = 0.25
 
 
 def _require_2d(dim: int, what: str) -> None:
@@ -376,7 +378,7 @@ def grid_density(positions, masses, box, h, spacing: float | None = None, shape=
     box = np.asarray(box, float)
     d = box.size
     if shape is None:
-        spacing = h / 4.0 if spacing is None else spacing
+        spacing = FIELD_SPACING * h if spacing is None else spacing
         shape = tuple(int(max(4, math.ceil(L / spacing))) for L in box)
     shape = tuple(int(s) for s in shape)
     cell = box / np.asarray(shape)
@@ -423,6 +425,25 @@ def _grid_kernel(shape, cell, h, d):
 def _grid_points(shape, cell):
     axes = [(np.arange(n) + 0.5) * c for n, c in zip(shape, cell)]
     return np.meshgrid(*axes, indexing="ij")
+
+
+def replica_fields(batch, spectrum: bool = False) -> list:
+    """The SPH density field of every replica of ``batch`` at its current step, on a grid of
+    spacing FIELD_SPACING h (h/4): a list of (field, cell) (or (field, cell, shot_noise) with
+    ``spectrum``), None for a replica that is not running. Computed once per step and shared
+    by the observers of that sample."""
+    cache = getattr(batch, "_field_cache", None)
+    if cache is not None and cache[0] == batch.step_count and (cache[1] or not spectrum):
+        return cache[2]
+    st = batch.state()
+    ok = np.asarray(batch.running, bool) & np.all(np.isfinite(st["positions"]), axis=(1, 2))
+    box = np.asarray(batch.box, float)
+    h = batch.physics.h
+    fields = [grid_density(st["positions"][r], st["masses"][r], box, h, spacing=FIELD_SPACING * h,
+                           spectrum=spectrum) if ok[r] else None
+              for r in range(batch.n_replicas)]
+    batch._field_cache = (batch.step_count, spectrum, fields)
+    return fields
 
 
 def disc_radius(field, cell, threshold: float, dense_inside: bool = True) -> float:
@@ -498,9 +519,10 @@ def _field(batch, a: dict, r: int) -> np.ndarray:
                           a["stress_h"][r], a["stress_H"][r], batch.dim, batch.effects.cohesion)
 
 
-def _second_half(samples: list) -> list:
-    n = len(samples)
-    return samples[n // 2:] if n else []
+def _window_start(params) -> int:
+    """Index of the first sample of the run's averaging window (the observers sample only
+    there)."""
+    return averaging_window_start(params.steps // params.sample_every + 1)
 
 
 def _phase_threshold(params, temperature: float) -> float:
@@ -524,6 +546,7 @@ class SlabObserver:
 
     def __init__(self, params, n_bins: int = PROFILE_BINS):
         self.params = params
+        self.start = _window_start(params)
         self.n_bins = int(n_bins)
         self.profiles = []       # (R, n_bins) density per sample
         self.pn = []             # (R, n_bins) virial P_xx profile
@@ -533,10 +556,13 @@ class SlabObserver:
         self.box = None
 
     def sample(self, batch, index, time) -> None:
+        if index < self.start:
+            return
         a = _batch_arrays(batch)
         R, d = batch.n_replicas, batch.dim
         box = np.asarray(batch.box, float)
         self.box = box
+        tensor = self.params.pressure_tensor
         nb = self.n_bins
         prof = np.full((R, nb), np.nan)
         pn = np.full((R, nb), np.nan)
@@ -551,6 +577,8 @@ class SlabObserver:
             m = a["masses"][r]
             c = periodic_centre(x[:, 0], box[0], m)
             _, prof[r] = density_profile(x, m, box, batch.physics.h, nb, centre=c)
+            if not tensor:
+                continue
             w = _virial(batch, a, r)
             vir[r] = w.sum(axis=0)
             fld[r] = _field(batch, a, r).sum(axis=0)
@@ -566,7 +594,6 @@ class SlabObserver:
         self.field.append(fld)
 
     def finish(self, batch) -> dict:
-        Measurement = _measurement()
         box = np.asarray(batch.box, float)
         R, nb = batch.n_replicas, self.n_bins
         x_frac = (np.arange(nb) + 0.5) / nb
@@ -576,11 +603,11 @@ class SlabObserver:
             pn = pt = prof
             vir = fld = np.full((R, batch.dim, batch.dim), np.nan)
         else:
-            prof = np.mean(_second_half(self.profiles), axis=0)
-            pn = np.mean(_second_half(self.pn), axis=0)
-            pt = np.mean(_second_half(self.pt), axis=0)
-            vir = np.mean(_second_half(self.virial), axis=0)
-            fld = np.mean(_second_half(self.field), axis=0)
+            prof = np.mean(self.profiles, axis=0)
+            pn = np.mean(self.pn, axis=0)
+            pt = np.mean(self.pt, axis=0)
+            vir = np.mean(self.virial, axis=0)
+            fld = np.mean(self.field, axis=0)
         fits = [fit_slab_profile(x_frac * box[0], prof[r], box[0]) for r in range(R)]
 
         def col(key):
@@ -641,11 +668,15 @@ class DropletObserver:
         _require_2d(params.dim, "droplet/bubble observer")
         self.params = params
         self.inner = inner
+        self.start = _window_start(params)
         # per sample (R, 7): radius, p_in, p_out, p_in_field, p_out_field, rho_in, rho_out
         self.rows = []
 
     def sample(self, batch, index, time) -> None:
         _require_2d(batch.dim, "droplet/bubble observer")
+        if index < self.start:
+            return
+        fields = replica_fields(batch)
         a = _batch_arrays(batch)
         R = batch.n_replicas
         box = np.asarray(batch.box, float)
@@ -664,7 +695,7 @@ class DropletObserver:
             if not np.any(sel):
                 continue
             centre = np.array([periodic_centre(x[sel, k], box[k], m[sel]) for k in range(2)])
-            field, cell = grid_density(x, m, box, h)
+            field, cell = fields[r][:2]
             gx, gy = _grid_points(field.shape, cell)
             dg = _min_image(np.stack([gx - centre[0], gy - centre[1]]), box[:, None, None])
             rg = np.sqrt(dg[0] ** 2 + dg[1] ** 2)
@@ -684,20 +715,20 @@ class DropletObserver:
             dp = _min_image(x - centre, box)
             rp = np.sqrt(np.sum(dp * dp, axis=1))
             p_in_sel, p_out_sel = rp < 0.5 * radius, rp > 1.5 * radius
-            tr_v = np.trace(_virial(batch, a, r), axis1=1, axis2=2) / 2.0
-            tr_f = np.trace(_field(batch, a, r), axis1=1, axis2=2) / 2.0
-            row[r] = [radius, tr_v[p_in_sel].sum() / a_in, tr_v[p_out_sel].sum() / a_out,
-                      tr_f[p_in_sel].sum() / a_in, tr_f[p_out_sel].sum() / a_out,
-                      field[inside].mean(), field[outside].mean()]
+            row[r, [0, 5, 6]] = radius, field[inside].mean(), field[outside].mean()
+            if self.params.pressure_tensor:
+                tr_v = np.trace(_virial(batch, a, r), axis1=1, axis2=2) / 2.0
+                tr_f = np.trace(_field(batch, a, r), axis1=1, axis2=2) / 2.0
+                row[r, 1:5] = [tr_v[p_in_sel].sum() / a_in, tr_v[p_out_sel].sum() / a_out,
+                               tr_f[p_in_sel].sum() / a_in, tr_f[p_out_sel].sum() / a_out]
         self.rows.append(row)
 
     def finish(self, batch) -> dict:
-        Measurement = _measurement()
         R = batch.n_replicas
         if self.rows:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                v = np.nanmean(np.stack(_second_half(self.rows)), axis=0)
+                v = np.nanmean(np.stack(self.rows), axis=0)
         else:
             v = np.full((R, 7), np.nan)
         radius, p_in, p_out, pf_in, pf_out, rho_in, rho_out = v.T
@@ -746,22 +777,18 @@ class QuenchObserver:
 
     def sample(self, batch, index, time) -> None:
         _require_2d(batch.dim, "quench domain-size observer")
-        st = batch.state()
-        ok = np.asarray(batch.running, bool) & np.all(np.isfinite(st["positions"]), axis=(1, 2))
         box = np.asarray(batch.box, float)
         out = np.full(batch.n_replicas, np.nan)
         raw = np.full(batch.n_replicas, np.nan)
-        for r in range(batch.n_replicas):
-            if ok[r]:
-                field, _, shot = grid_density(st["positions"][r], st["masses"][r], box,
-                                              batch.physics.h, spectrum=True)
+        for r, f in enumerate(replica_fields(batch, spectrum=True)):
+            if f is not None:
+                field, _, shot = f
                 out[r] = domain_size(field, box, self.k_max, shot)
                 raw[r] = domain_size(field, box, self.k_max)
         self.values.append(out)
         self.raw.append(raw)
 
     def finish(self, batch) -> dict:
-        Measurement = _measurement()
         def stack(v):
             return np.stack(v, axis=1) if v else np.zeros((batch.n_replicas, 0))
 

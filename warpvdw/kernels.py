@@ -24,6 +24,16 @@ def lucy_normalisation(dim: int) -> float:
     raise ValueError(f"dim: got {dim!r}; allowed: 2 or 3")
 
 
+def lucy_second_moment(dim: int) -> float:
+    """sigma^2 / h^2, sigma^2 = int r^2 W(r, h) d^d r the second moment of the Lucy kernel:
+    5/28 in 2D, 1/4 in 3D."""
+    if dim == 2:
+        return 5.0 / 28.0
+    if dim == 3:
+        return 0.25
+    raise ValueError(f"dim: got {dim!r}; allowed: 2 or 3")
+
+
 @functools.lru_cache(maxsize=None)
 def lucy(dim: int, scalar):
     """Return ``(W, F)`` Warp functions ``(r, h) -> scalar`` for the Lucy kernel."""

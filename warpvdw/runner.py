@@ -13,35 +13,24 @@ recorder of `warpvdw.render`).
 
 import dataclasses
 import pickle
-from dataclasses import dataclass, field
+import warnings
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from .coexistence import CoexistenceObserver, window_problems
 from .diagnostics import coexistence_from_histogram, device_density_histogram, histogram_edges
 from .io import atomic_path
-from .scenes import SceneParameters, initial_condition, needed_effects
+from .measurement import Measurement
+from .scenes import (SceneParameters, bulk_geometry_problems, initial_condition, needed_effects,
+                     resolve_geometry)
 from .schema import ATTRS, now, provenance
 from .simulation import Batch
+from .timeseries import averaging_window_start
 from .timestep import apply_time_step, time_step_for_scene
 
-
-@dataclass
-class Measurement:
-    """Per-replica values an observer adds to the dataset.
-
-    Attributes:
-        values: (R, *extra) array, replicas in batch order.
-        extra_dims: names of the trailing dimensions.
-        coords: coordinate values of the trailing dimensions, by name.
-        attrs: CF attributes (units, long_name).
-    """
-
-    values: np.ndarray
-    extra_dims: tuple = ()
-    coords: dict = field(default_factory=dict)
-    attrs: dict = field(default_factory=dict)
+__all__ = ["Measurement", "RunCheckpoint", "run_scene"]
 
 
 class RunCheckpoint:
@@ -93,7 +82,9 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     Args:
         scene: a name from `warpvdw.scenes.SCENES`.
         params: the scene's parameters; ``params.temperature`` and ``params.M`` are used when
-            ``temperatures`` / ``gradient_coefficients`` are not given.
+            ``temperatures`` / ``gradient_coefficients`` are not given. ``n_particles: auto``
+            is sized for this block (`warpvdw.scenes.resolve_geometry`); a box too small for
+            bulk plateaus, or an averaging window too short to judge, warns.
         temperatures: (nT,) target temperatures.
         gradient_coefficients: (nM,) values of M.
         n_replicas: replicas per (T, M) point; replica k has seed ``params.seed + k``.
@@ -115,6 +106,12 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     temps = np.atleast_1d(np.asarray(params.temperature if temperatures is None else temperatures, float))
     Ms = np.atleast_1d(np.asarray(params.M if gradient_coefficients is None else gradient_coefficients, float))
     nT, nM, nR = len(temps), len(Ms), int(n_replicas)
+    params = resolve_geometry(scene, params, temps, Ms)
+    for problem in bulk_geometry_problems(scene, params, temps, Ms):
+        warnings.warn(f"{scene}: {problem}: its replicas will read no_plateau", RuntimeWarning,
+                      stacklevel=2)
+    for problem in window_problems(params):
+        warnings.warn(f"{scene}: {problem}", RuntimeWarning, stacklevel=2)
     T_rep = np.repeat(temps, nM * nR)
     M_rep = np.tile(np.repeat(Ms, nR), nT)
     seeds = np.tile(params.seed + np.arange(nR), nT * nM)
@@ -122,11 +119,12 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     effects = needed_effects(scene, params, M_rep)
     from .interfaces import observers_for
 
-    observers = [*observers_for(scene, params), *observers]
+    # the coexistence verdicts come after the scene's own observers, whose field they share
+    observers = [*observers_for(scene, params), CoexistenceObserver(scene, params), *observers]
     edges = histogram_edges(params.histogram_bins, 1.0 / physics.b)
     centres = 0.5 * (edges[1:] + edges[:-1])
     n_samples = params.steps // params.sample_every + 1
-    window_start = n_samples - max(1, n_samples // 4)
+    window_start = averaging_window_start(n_samples)
     ckpt = RunCheckpoint(checkpoint) if checkpoint is not None else None
     bar = _progress(progress, params.equilibration_steps + params.steps, f"{scene} x{len(T_rep)}")
     tick = (lambda b: bar.update(1)) if bar is not None else None
@@ -189,25 +187,23 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     if bar is not None:
         bar.close()
     hist = hist_sum / loop["n_hist"]
-    rho_gas, rho_liquid, separated = coexistence_from_histogram(hist, centres)
+    # the histogram peaks stay as a diagnostic: the vapour peak cannot fall below m W(0, h)
+    rho_gas_peak, rho_liquid_peak, _ = coexistence_from_histogram(hist, centres)
 
     info = batch.replica_status()
     unstable = np.array([r["code"] != 0 for r in info])
-    status = np.where(unstable, "unstable", np.where(separated, "ok", "not_separated")).astype(object)
-    rho_gas = np.where(status == "ok", rho_gas, np.nan)
-    rho_liquid = np.where(status == "ok", rho_liquid, np.nan)
     # an unstable replica's numbers are not results
     hist[unstable] = np.nan
+    rho_gas_peak[unstable] = np.nan
+    rho_liquid_peak[unstable] = np.nan
     for v in series.values():
         v[unstable] = np.nan
-
     shape = (nT, nM, nR)
     dims = ("temperature", "M", "replica")
     data = {
         "density_histogram": (dims + ("density_bin",), hist.reshape(shape + (-1,))),
-        "rho_liquid": (dims, rho_liquid.reshape(shape)),
-        "rho_gas": (dims, rho_gas.reshape(shape)),
-        "status": (dims, status.reshape(shape)),
+        "rho_liquid_peak": (dims, rho_liquid_peak.reshape(shape)),
+        "rho_gas_peak": (dims, rho_gas_peak.reshape(shape)),
         "failure_step": (dims, np.array([-1 if r["step"] is None else r["step"] for r in info]).reshape(shape)),
         "failure_reason": (dims, np.array([r["reason"] if r["code"] else "" for r in info], dtype=object).reshape(shape)),
         "seed": (dims, seeds.reshape(shape)),
@@ -222,13 +218,14 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     extra_attrs = {}
     for obs in observers:
         for name, m in obs.finish(batch).items():
-            values = np.asarray(m.values, dtype=float if np.asarray(m.values).dtype != object else object)
-            if values.dtype != object:
+            values = np.asarray(m.values)
+            if values.dtype.kind == "f":
                 values = values.copy()
                 values[unstable] = np.nan
             data[name] = (dims + tuple(m.extra_dims), values.reshape(shape + values.shape[1:]))
             coords.update(m.coords)
             extra_attrs[name] = m.attrs
+    _mark_unstable(data, unstable, shape)
     ds = xr.Dataset(data, coords=coords)
     for name, attrs in extra_attrs.items():
         ds[name].attrs.update(attrs)
@@ -245,6 +242,23 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     if ckpt is not None:
         ckpt.remove()
     return ds
+
+
+def _mark_unstable(data: dict, unstable: np.ndarray, shape: tuple) -> None:
+    """Replicas frozen by the health check: status and vapour_status "unstable", the reason
+    from the health check, the vapour flag 0."""
+    dims = data["status"][0]
+    for name in ("status", "vapour_status"):
+        v = data[name][1].reshape(-1).copy()
+        v[unstable] = "unstable"
+        data[name] = (dims, v.reshape(shape))
+    reason = data["status_reason"][1].reshape(-1).copy()
+    failure = data["failure_reason"][1].reshape(-1)
+    reason[unstable] = failure[unstable]
+    data["status_reason"] = (dims, reason.reshape(shape))
+    flag = data["vapour_resolved"][1].reshape(-1).copy()
+    flag[unstable] = 0
+    data["vapour_resolved"] = (dims, flag.reshape(shape))
 
 
 def _progress(enabled: bool, total: int, desc: str):

@@ -26,10 +26,16 @@ from typing import Literal
 
 import numpy as np
 
+from .coexistence import BULK_DEPTH, PLATEAU_DEPTH
 from .eos import VanDerWaals
+from .kernels import lucy_second_moment
 from .params import Effects, Physics
 
 SCENES = ("quench", "slab", "droplet", "bubble")
+#: Scenes that start from two phases and need bulk regions of both.
+TWO_PHASE_SCENES = ("slab", "droplet", "bubble")
+#: Particles per replica of a quench with ``n_particles: auto``.
+QUENCH_PARTICLES = 400
 
 
 @dataclass(frozen=True)
@@ -39,8 +45,11 @@ class SceneParameters:
     Attributes:
         temperature: target temperature T of the thermostat (> 0).
         M: gradient coefficient of the capillary tensor (>= 0).
-        n_particles: particles per replica.
-        mean_density: mean mass density of the box (0 < rho b < 1).
+        n_particles: particles per replica, or "auto": a quench takes QUENCH_PARTICLES; a
+            slab, droplet or bubble is sized so that both phases hold a bulk plateau at the
+            hottest temperature below T_c it runs at (`resolve_geometry`).
+        mean_density: mean mass density of the box (0 < rho b < 1); sets the box of a given
+            n_particles (an auto-sized two-phase scene starts at the coexistence densities).
         aspect_ratio: box length along x over the other lengths (quench, slab).
         box: explicit box lengths; overrides n_particles/mean_density sizing when given.
         dim: 2 or 3.
@@ -60,12 +69,15 @@ class SceneParameters:
         slab_fraction: fraction of the box length filled by liquid (slab), or of the box area
             (droplet, bubble: the disc's share of the area).
         vapour_floor_factor: vapour initial density >= this x m W(0, h).
+        pressure_tensor: measure the pair-virial pressure tensor (slab surface tension and
+            pressure profiles, droplet/bubble pressures); off for coexistence sweeps, where it
+            would cost more than the steps (`warpvdw.interfaces`).
         effects: explicit effect switches, e.g. {"viscosity": False}.
     """
 
     temperature: float = 0.8
     M: float = 1.0
-    n_particles: int = 400
+    n_particles: int | Literal["auto"] = "auto"
     mean_density: float = 0.6
     aspect_ratio: float = 2.0
     box: tuple[float, ...] | None = None
@@ -92,6 +104,7 @@ class SceneParameters:
     seed: int = 0
     slab_fraction: float = 0.4
     vapour_floor_factor: float = 1.1
+    pressure_tensor: bool = True
     effects: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -115,9 +128,125 @@ class SceneParameters:
         """(d,) box lengths: explicit ``box`` or sized from n_particles / mean_density."""
         if self.box is not None:
             return np.asarray(self.box, dtype=float)
+        if self.n_particles == "auto":
+            raise ValueError("n_particles is 'auto': size the scene first "
+                             "(warpvdw.scenes.resolve_geometry)")
         volume = self.n_particles * self.mass / self.mean_density
         side = (volume / self.aspect_ratio) ** (1.0 / self.dim)
         return np.array([self.aspect_ratio * side] + [side] * (self.dim - 1))
+
+
+# ----------------------------------------------------------------------------- geometry
+def expected_interface_width(params: SceneParameters, temperature: float, M: float) -> float:
+    """Square-gradient width w_SG(T) (`warpvdw.eos.VanDerWaals.square_gradient_width`) with the
+    gradient coefficient of the model, K = M + a sigma_H^2 / d: the capillary term's M plus
+    the non-local cohesion (its energy -a rho (W_H * rho) expands to (a sigma_H^2 / 2d)
+    |grad rho|^2, sigma_H^2 the kernel's second moment). The widths measured on the SPH field
+    are 0.65-0.85 of it (docs/validation.md), so sizes derived from it err on the large side."""
+    physics = params.physics()
+    K = M + physics.a * lucy_second_moment(params.dim) * params.H ** 2 / params.dim
+    fluid = VanDerWaals(a=physics.a, b=physics.b, kb=physics.kb)
+    return fluid.square_gradient_width(temperature, K)
+
+
+def bulk_thickness(params: SceneParameters, temperature: float, M: float) -> float:
+    """Thickness a phase needs for a bulk plateau at (T, M): 2 (BULK_DEPTH w_SG + PLATEAU_DEPTH h),
+    the bulk of `warpvdw.coexistence` from both of its interfaces."""
+    w = expected_interface_width(params, temperature, M)
+    return 2.0 * (BULK_DEPTH * w + PLATEAU_DEPTH * params.h)
+
+
+def _sizing_point(temperatures, gradient_coefficients):
+    """The hottest temperature below T_c and the largest M: the widest interfaces."""
+    critical = VanDerWaals().critical_temperature
+    below = [float(T) for T in np.atleast_1d(temperatures) if float(T) < critical]
+    Ms = [float(m) for m in np.atleast_1d(gradient_coefficients)] or [0.0]
+    return (max(below) if below else None), max(Ms)
+
+
+def _disc_factor(params: SceneParameters) -> float:
+    """Radius of a droplet/bubble over the box side of a cubic box: (slab_fraction / unit)^(1/d)."""
+    unit = math.pi if params.dim == 2 else 4.0 * math.pi / 3.0
+    return (params.slab_fraction / unit) ** (1.0 / params.dim)
+
+
+def _phase_thicknesses(scene: str, params: SceneParameters, box: np.ndarray) -> tuple[float, float]:
+    """(inner, outer) phase thickness of a two-phase scene in ``box``: slab: the liquid and
+    vapour layers along x; droplet/bubble: the disc's diameter and the shortest distance across
+    the surrounding phase."""
+    if scene == "slab":
+        return params.slab_fraction * box[0], (1.0 - params.slab_fraction) * box[0]
+    unit = math.pi if params.dim == 2 else 4.0 * math.pi / 3.0
+    radius = (params.slab_fraction * float(np.prod(box)) / unit) ** (1.0 / params.dim)
+    return 2.0 * radius, float(np.min(box)) - 2.0 * radius
+
+
+def resolve_geometry(scene: str, params: SceneParameters, temperatures,
+                     gradient_coefficients) -> SceneParameters:
+    """``params`` with ``n_particles: auto`` made concrete for a block of temperatures and M.
+
+    A quench takes QUENCH_PARTICLES. A slab, droplet or bubble gets the smallest box in which
+    both phases hold a bulk plateau (`bulk_thickness`) at the hottest T below T_c and the
+    largest M of the block: slab, x length thickness / min(slab_fraction, 1 - slab_fraction)
+    and the other lengths x / aspect_ratio; droplet and bubble, a cubic box. Every length is
+    at least 2x the longest support radius. The count fills the phases at their starting
+    densities. Explicit values are returned unchanged."""
+    if params.n_particles != "auto":
+        return params
+    T, M = _sizing_point(temperatures, gradient_coefficients)
+    if scene not in TWO_PHASE_SCENES or T is None:
+        return params.replace(n_particles=QUENCH_PARTICLES, box=params.box)
+    need = bulk_thickness(params, T, M)
+    physics = params.physics()
+    reach = 2.0 * physics.max_support(needed_effects(scene, params, [M]))
+    if scene == "slab":
+        f = min(params.slab_fraction, 1.0 - params.slab_fraction)
+        Lx = max(need / f, reach)
+        box = [Lx] + [max(Lx / params.aspect_ratio, reach)] * (params.dim - 1)
+    else:
+        c = _disc_factor(params)
+        if c >= 0.5:
+            raise ValueError(f"slab_fraction: got {params.slab_fraction:g}; a {scene} needs the "
+                             f"disc inside the box: slab_fraction < "
+                             f"{(math.pi if params.dim == 2 else 4 * math.pi / 3) / 2 ** params.dim:.3g}")
+        side = max(need / (2.0 * c), need / (1.0 - 2.0 * c), reach)
+        box = [side] * params.dim
+    box = np.asarray(box, float)
+    rho_g, rho_l = _phase_densities(params.replace(temperature=T))
+    inner = params.slab_fraction * float(np.prod(box))
+    dense_inside = scene != "bubble"
+    mass_inside = (rho_l if dense_inside else rho_g) * inner
+    mass_outside = (rho_g if dense_inside else rho_l) * (float(np.prod(box)) - inner)
+    n = int(math.ceil((mass_inside + mass_outside) / params.mass))
+    return params.replace(n_particles=n, box=tuple(float(L) for L in box))
+
+
+def bulk_geometry_problems(scene: str, params: SceneParameters, temperatures,
+                           gradient_coefficients) -> list[str]:
+    """Why a two-phase scene's box cannot hold a bulk plateau of both phases at the hottest
+    temperature below T_c and the largest M it runs at (empty when it can, and for a quench,
+    which sizes its own domains), each naming what size is needed."""
+    if scene not in TWO_PHASE_SCENES:
+        return []
+    T, M = _sizing_point(temperatures, gradient_coefficients)
+    if T is None:
+        return []
+    resolved = resolve_geometry(scene, params, temperatures, gradient_coefficients)
+    box = resolved.box_lengths()
+    inner, outer = _phase_thicknesses(scene, resolved, box)
+    need = bulk_thickness(resolved, T, M)
+    if min(inner, outer) >= need * (1.0 - 1e-9):
+        return []
+    auto = resolve_geometry(scene, params.replace(n_particles="auto", box=None), temperatures,
+                            gradient_coefficients)
+    shape = " x ".join(f"{L:.4g}" for L in box)
+    what = "liquid and vapour layers" if scene == "slab" else f"{scene} and its surroundings"
+    return [f"n_particles: got {resolved.n_particles}; the box {shape} gives {what} of "
+            f"{inner:.3g} and {outer:.3g}, and a bulk plateau at T = {T:g}, M = {M:g} needs "
+            f">= {need:.3g} each (2 x ({BULK_DEPTH:g} w + {PLATEAU_DEPTH:g} h), w = the "
+            f"square-gradient width {expected_interface_width(resolved, T, M):.3g}); allowed: "
+            f"n_particles: auto (here {auto.n_particles}, box "
+            f"{' x '.join(f'{L:.4g}' for L in auto.box_lengths())}) or a box at least that large"]
 
 
 @dataclass(frozen=True)
@@ -180,8 +309,14 @@ def _two_phase(params: SceneParameters, box: np.ndarray, rng, inside) -> np.ndar
     pts = np.concatenate([pts_l[inside(pts_l, box)], pts_g[~inside(pts_g, box)]])
     if len(pts) >= params.n_particles:
         return pts[: params.n_particles]
-    extra = rng.random((params.n_particles - len(pts), box.size)) * box
-    return np.concatenate([pts, extra])
+    # the lattices came out short: the rest go into the vapour, where they cannot land on a
+    # liquid particle (a random point in the liquid can sit at close packing)
+    missing = params.n_particles - len(pts)
+    extra = np.empty((0, box.size))
+    while len(extra) < missing:
+        trial = rng.random((4 * missing + 16, box.size)) * box
+        extra = np.concatenate([extra, trial[~inside(trial, box)]])
+    return np.concatenate([pts, extra[:missing]])
 
 
 def initial_condition(scene: str, params: SceneParameters, temperatures, seeds) -> InitialCondition:

@@ -2,9 +2,12 @@
 
 Coordinates: ``temperature``, ``M``, ``replica``, ``density_bin`` (centres, CF bounds
 ``density_bin_bounds``) and ``time``. Per-replica variables over (temperature, M, replica):
-``rho_liquid``, ``rho_gas`` (NaN unless status is "ok"), ``status`` ("ok", "unstable",
-"not_separated", "pending"), ``failure_step``, ``failure_reason``, ``seed``; histograms over
-(..., density_bin); time series over (..., time).
+``rho_liquid`` (NaN unless ``status`` is "ok"), ``rho_gas`` (NaN unless ``vapour_status`` is
+"ok", i.e. ``vapour_resolved`` is 1), their errors ``rho_liquid_err`` / ``rho_gas_err``,
+``status`` and ``vapour_status`` (the verdicts of `warpvdw.coexistence`), ``status_reason``,
+``failure_step``, ``failure_reason``, ``seed``; the particle-histogram peaks
+``rho_liquid_peak`` / ``rho_gas_peak`` (diagnostics); histograms over (..., density_bin); time
+series over (..., time).
 """
 
 import datetime as _dt
@@ -15,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-STATUS_VALUES = ("ok", "unstable", "not_separated", "pending")
+from .coexistence import STATUS_VALUES, VAPOUR_STATUS_VALUES
 
 UNITS = "reduced (a = 2, b = 0.5, k_b = 1, m = 1)"
 
@@ -29,11 +32,34 @@ ATTRS = {
     "time": dict(long_name="simulated time since the start of production", units=UNITS),
     "density_histogram": dict(long_name="normalised distribution of particle densities "
                               "(sum of histogram x bin width = 1)", units="volume / mass"),
-    "rho_liquid": dict(long_name="liquid coexistence density (liquid peak of the histogram)",
+    "rho_liquid": dict(long_name="liquid coexistence density: mean SPH density field over the "
+                       "bulk liquid, time mean over the averaging window (NaN unless status is ok)",
                        units="mass / volume"),
-    "rho_gas": dict(long_name="vapour coexistence density (vapour peak of the histogram)",
+    "rho_liquid_err": dict(long_name="standard error of rho_liquid over time (autocorrelation-"
+                           "corrected, within the replica)", units="mass / volume"),
+    "rho_gas": dict(long_name="vapour coexistence density: mean SPH density field over the bulk "
+                    "vapour, time mean over the averaging window (NaN unless vapour_status is ok)",
                     units="mass / volume"),
-    "status": dict(long_name="replica outcome", flag_meanings=" ".join(STATUS_VALUES)),
+    "rho_gas_err": dict(long_name="standard error of rho_gas over time (autocorrelation-"
+                        "corrected, within the replica)", units="mass / volume"),
+    "rho_liquid_series": dict(long_name="bulk liquid density of the SPH field at each sample "
+                              "(NaN where that sample has no liquid plateau)",
+                              units="mass / volume"),
+    "rho_gas_series": dict(long_name="bulk vapour density of the SPH field at each sample (NaN "
+                           "where that sample has no vapour plateau)", units="mass / volume"),
+    "rho_liquid_peak": dict(long_name="liquid peak of the particle-density histogram "
+                            "(diagnostic; not the coexistence estimate)", units="mass / volume"),
+    "rho_gas_peak": dict(long_name="vapour peak of the particle-density histogram (diagnostic: "
+                         "cannot fall below the density floor m W(0, h))", units="mass / volume"),
+    "status": dict(long_name="replica verdict (separation, liquid plateau, equilibration; "
+                   "see warpvdw.coexistence)", flag_meanings=" ".join(STATUS_VALUES)),
+    "vapour_status": dict(long_name="verdict on the vapour phase (floor_limited: below "
+                          "VAPOUR_RESOLUTION x density_floor)",
+                          flag_meanings=" ".join(VAPOUR_STATUS_VALUES)),
+    "vapour_resolved": dict(long_name="1 where the vapour density is a result "
+                            "(vapour_status ok), else 0", flag_values=np.array([0, 1], np.int8),
+                            flag_meanings="not_resolved resolved"),
+    "status_reason": dict(long_name="why a replica's liquid or vapour is not a result"),
     "failure_step": dict(long_name="step at which an unstable replica was frozen (-1: none)"),
     "failure_reason": dict(long_name="why an unstable replica was frozen"),
     "seed": dict(long_name="random seed of the replica's initial condition"),

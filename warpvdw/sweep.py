@@ -42,6 +42,7 @@ import xarray as xr
 
 from . import runner as _runner
 from .config import ConfigError, SweepConfig, load_sweep
+from .coexistence import STATUS_VALUES
 from .schema import ATTRS, config_hash
 
 BATCHES_DIR = "batches"
@@ -278,8 +279,7 @@ def run_batch(cfg: SweepConfig, spec: BatchSpec, out_dir, device: str | None = N
     write_dataset_atomic(ds, batch_path(out_dir, spec.batch_id))
     with contextlib.suppress(FileNotFoundError):
         failure_path(out_dir, spec.batch_id).unlink()
-    status = np.asarray(ds.status.values).astype(str).ravel()
-    counts = {s: int((status == s).sum()) for s in ("ok", "not_separated", "unstable")}
+    counts = _verdict_counts(ds)
     return {"batch_id": spec.batch_id, "state": "finished", "seconds": time.monotonic() - t0,
             "n_points": spec.n_points, "counts": counts, "device": ds.attrs.get("device", ""),
             "host": socket.gethostname()}
@@ -496,9 +496,25 @@ def _scan(out: Path, manifest: dict) -> list[BatchState]:
     return states
 
 
+def _verdict_counts(ds: xr.Dataset) -> dict:
+    """{status: replicas} over every value of `STATUS_VALUES`, plus ``vapour_resolved``."""
+    status = np.asarray(ds.status.values).astype(str).ravel()
+    counts = {s: int((status == s).sum()) for s in STATUS_VALUES if s != "pending"}
+    counts["vapour_resolved"] = int(np.asarray(ds.vapour_resolved.values).sum()) \
+        if "vapour_resolved" in ds else 0
+    return counts
+
+
+def format_verdict_counts(counts: dict) -> str:
+    """'3 ok (liquid a result), 2 no_plateau, ...; vapour resolved in 1', zero counts left out."""
+    parts = [f"{counts.get('ok', 0)} ok (liquid a result)"]
+    parts += [f"{n} {k}" for k, n in counts.items() if k not in ("ok", "vapour_resolved") and n]
+    return ", ".join(parts) + f"; vapour resolved in {counts.get('vapour_resolved', 0)}"
+
+
 def _replica_outcomes(out: Path, states: list[BatchState]) -> tuple[dict, list[dict]]:
-    """Replica status counts over finished batches and the unstable replicas."""
-    counts = {"ok": 0, "not_separated": 0, "unstable": 0}
+    """Replica verdict counts over finished batches and the unstable replicas."""
+    counts = {}
     unstable = []
     for st in states:
         if st.state != "finished":
@@ -506,8 +522,8 @@ def _replica_outcomes(out: Path, states: list[BatchState]) -> tuple[dict, list[d
         try:
             with xr.open_dataset(batch_path(out, st.spec.batch_id)) as ds:
                 status = np.asarray(ds.status.values).astype(str)
-                for k in counts:
-                    counts[k] += int((status == k).sum())
+                for k, n in _verdict_counts(ds).items():
+                    counts[k] = counts.get(k, 0) + n
                 if (status == "unstable").any():
                     step = ds.failure_step.values
                     reason = np.asarray(ds.failure_reason.values).astype(str)
@@ -567,8 +583,10 @@ class Summary:
              f"{len(self.failed)} failed, {len(self.pending)} pending, of {self.n_batches} "
              f"({self.elapsed_s:.1f} s)"]
         c = self.replica_counts
-        L.append(f"  replicas in finished batches: {c.get('ok', 0)} ok (phase separated), "
-                 f"{c.get('not_separated', 0)} not_separated, {c.get('unstable', 0)} unstable")
+        L.append(f"  replicas in finished batches: {format_verdict_counts(c)}")
+        if self.ran and not c.get("ok", 0):
+            L.append("  no replica gave a liquid density that is a result: see status_reason "
+                     "in the batch files, or `warpvdw analyze`")
         if self.unstable:
             L.append(f"  unstable replicas ({len(self.unstable)}):")
             for u in self.unstable[:max_lines]:
@@ -850,8 +868,7 @@ def sweep_status(out_dir) -> tuple[str, bool]:
          f"{grid['replicas']} replicas = {n_points} points in {len(states)} batch{'es' if len(states) != 1 else ''}",
          f"  batches: {len(by['finished'])} finished, {len(by['failed'])} failed, "
          f"{len(by['pending'])} pending; points done: {done_points}/{n_points}",
-         f"  replicas: {counts['ok']} ok, {counts['not_separated']} not_separated, "
-         f"{counts['unstable']} unstable"]
+         f"  replicas: {format_verdict_counts(counts)}"]
 
     def block(s: BatchSpec) -> str:
         T, M = s.temperatures, s.Ms
@@ -913,10 +930,12 @@ def _pending_block(template: xr.Dataset, spec: BatchSpec, seed0: int, reason: st
             data[name] = var
             continue
         shape = tuple(len(coords[d]) if d in coords else template.sizes[d] for d in var.dims)
-        if name == "status":
+        if name in ("status", "vapour_status"):
             arr = da.full(shape, "pending", dtype=object, chunks=shape)
         elif name == "failure_reason":
             arr = da.full(shape, reason, dtype=object, chunks=shape)
+        elif name == "vapour_resolved":
+            arr = da.zeros(shape, dtype=var.dtype, chunks=shape)
         elif name == "seed":
             rep = coords["replica"].reshape([-1 if d == "replica" else 1 for d in var.dims])
             arr = da.from_array(np.broadcast_to(seed0 + rep, shape).astype(var.dtype), chunks=shape)
@@ -934,6 +953,8 @@ def _bare_template(manifest: dict) -> xr.Dataset:
     """Template when no batch has finished: the per-replica variables only."""
     shape = (1, 1, 1)
     data = {"status": (GRID_DIMS, np.full(shape, "pending", dtype=object)),
+            "vapour_status": (GRID_DIMS, np.full(shape, "pending", dtype=object)),
+            "vapour_resolved": (GRID_DIMS, np.zeros(shape, dtype=np.int8)),
             "rho_liquid": (GRID_DIMS, np.full(shape, np.nan)),
             "rho_gas": (GRID_DIMS, np.full(shape, np.nan)),
             "failure_step": (GRID_DIMS, np.full(shape, -1, dtype=np.int64)),

@@ -1,0 +1,52 @@
+# coexistence_slab.yaml: the coexistence curve of the 2D van der Waals fluid by
+# direct coexistence in slab geometry, from T = 0.5 to 0.97 T_c. GPU-sized.
+#
+#   warpvdw validate sweeps/coexistence_slab.yaml
+#   warpvdw run sweeps/coexistence_slab.yaml --out runs/coexistence_slab --device cuda
+#   warpvdw analyze runs/coexistence_slab --out runs/coexistence_slab/report
+#
+# Measured on one GPU: see docs/phase_diagram.md (command, device, wall time,
+# particle-steps/s of the whole run, the curve against the exact binodal).
+# A run that is interrupted resumes from its checkpoints: run the same command
+# again.
+#
+# Direct coexistence: a liquid slab between two vapour layers, started at the
+# exact coexistence densities of each temperature and held there by the
+# thermostat; the densities are the bulk plateaus of the SPH density field
+# (warpvdw.coexistence), judged per replica before they count.
+#
+# Units are reduced: a = 2, b = 0.5, k_b = 1: T_c = 32/27 ~ 1.185, rho_c = 2/3.
+
+description: direct-coexistence slabs from T = 0.5 to 1.15, M = 0 and 1
+
+scene:
+  name: slab
+  n_particles: auto         # one box for the grid, sized so that both phases hold
+                            # a bulk plateau at T = 1.15 (8266 particles, 162 x 20)
+  aspect_ratio: 8.0         # long in x; the short side stays >= 2H
+  slab_fraction: 0.4
+  # Resolution: the vapour counts only above 1.5 x the density floor
+  # m W(0, h) = 5 m / (pi h^2) = 0.044 here, i.e. from T = 0.8 up (rho_g =
+  # 0.072); below, its vapour_status is floor_limited. docs/phase_diagram.md
+  # measures what resolving T = 0.6-0.7 costs.
+  mass: 0.25
+  h: 3.0
+  H: 6.0                    # H = 2h (Nugent and Posch)
+  eta: 0.5                  # damps the sound modes of the slab
+  conductivity: 0.5         # evens the temperature; 0.5 keeps the step acoustic-sized
+  pressure_tensor: false    # no surface tension: it would cost more than the steps
+  seed: 0
+
+temperatures: [0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15]
+M: [0.0, 1.0]               # M must not move the bulk densities: a check
+replicas: 6
+
+equilibration_steps: 1000   # t = 42 at the resolved step
+steps: 5000                 # t = 210; the verdicts and averages use the last half
+sample_every: 125           # 41 samples, 21 in the averaging window
+integrator: verlet
+dt: auto                    # 0.042 for this grid (conduction-limited)
+precision: float32
+checkpoint_every: 8         # samples between checkpoints (resume after a kill)
+
+device: auto
