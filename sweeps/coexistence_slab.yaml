@@ -42,8 +42,8 @@ M: [0.0, 1.0]               # M must not move the bulk densities: a check
 replicas: 6
 
 equilibration_steps: 1000   # t = 42 at the resolved step
-steps: 5000                 # t = 210; the verdicts and averages use the last half
-sample_every: 125           # 41 samples, 21 in the averaging window
+steps: 6000                 # t = 240; the verdicts and averages use the last half
+sample_every: 150           # 41 samples, 21 in the averaging window
 integrator: verlet
 dt: auto                    # 0.042 for this grid (conduction-limited)
 precision: float32

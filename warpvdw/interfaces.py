@@ -184,14 +184,22 @@ def density_profile(positions, masses, box, h, n_bins: int = PROFILE_BINS, centr
     Lx = box[0]
     x = pos[:, 0] if centre is None else pos[:, 0] - centre + 0.5 * Lx
     x = np.mod(x, Lx)
-    grid = (np.arange(n_bins) + 0.5) * Lx / n_bins
+    dx = Lx / n_bins
+    grid = (np.arange(n_bins) + 0.5) * dx
     transverse = float(np.prod(box[1:]))
     m = np.asarray(masses, float)
+    # each particle reaches only the bins within h of it: visit those (all bins when the
+    # kernel spans the box)
+    reach = min(int(math.ceil(h / dx)) + 1, n_bins // 2)
+    offsets = np.arange(-reach, reach + 1) if 2 * reach + 1 < n_bins else np.arange(n_bins)
+    base = np.floor(x / dx).astype(int) if 2 * reach + 1 < n_bins else np.zeros(len(x), int)
     rho = np.zeros(n_bins)
-    chunk = max(1, 2_000_000 // n_bins)
+    chunk = max(1, 2_000_000 // len(offsets))
     for k in range(0, len(x), chunk):
-        d = _min_image(grid[None, :] - x[k:k + chunk, None], Lx)
-        rho += np.sum(m[k:k + chunk, None] * projected_kernel(d, h, dim), axis=0)
+        idx = np.mod(base[k:k + chunk, None] + offsets[None, :], n_bins)
+        d = _min_image(grid[idx] - x[k:k + chunk, None], Lx)
+        w = m[k:k + chunk, None] * projected_kernel(d, h, dim)
+        rho += np.bincount(idx.ravel(), weights=w.ravel(), minlength=n_bins)
     return grid, rho / transverse
 
 

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Run sweep files on the GPU machine one after the other and collect what comes back.
+#
+#   CODE=/tmp/code benchmarks/coexistence/run_gpu.sh BUDGET_SECONDS SWEEP.yaml ...
+#
+# Each sweep runs with `warpvdw run ... --device cuda` into /tmp/runs/<name> (resumable: a
+# sweep cut at the budget continues from its checkpoints when the script is run again) and
+# is analysed with `warpvdw analyze`. Wall times go to /tmp/runs/timing.txt, one line per
+# segment. Reports, batch files and logs are copied under $OUT/runs/ at the end.
+# Warp and the other wheels must be staged first (../shared/gpu/README.md).
+set -u
+budget=$1; shift
+code=${CODE:-$PWD}
+export PYTHONPATH=/tmp/site:$code
+mkdir -p /tmp/runs "$OUT/runs"
+start=$(date +%s)
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader > /tmp/runs/gpu.txt
+for f in "$@"; do
+  name=$(basename "$f" .yaml)
+  left=$(( budget - ($(date +%s) - start) ))
+  if [ "$left" -lt 20 ]; then echo "budget spent before $name"; break; fi
+  t0=$(date +%s.%N)
+  (cd "$code" && timeout "$left" python3 -m warpvdw run "$f" --out "/tmp/runs/$name" --device cuda --quiet) \
+    > "/tmp/runs/$name.log" 2>&1
+  rc=$?
+  t1=$(date +%s.%N)
+  echo "$name rc=$rc wall_s=$(python3 -c "print(round($t1 - $t0, 1))") at $(date -u +%FT%TZ)" | tee -a /tmp/runs/timing.txt
+  grep -v "Warning\|warn(" "/tmp/runs/$name.log" | tail -6
+  if [ "$rc" -le 1 ]; then
+    (cd "$code" && python3 -m warpvdw analyze "/tmp/runs/$name" --out "/tmp/runs/$name/report") \
+      > "/tmp/runs/$name.analyze.log" 2>&1
+    grep -v "^[a-z_]*: /tmp" "/tmp/runs/$name.analyze.log" | tail -14
+  fi
+done
+cp /tmp/runs/*.txt /tmp/runs/*.log "$OUT/runs/" 2>/dev/null
+for d in /tmp/runs/*/; do
+  n=$(basename "$d"); mkdir -p "$OUT/runs/$n"
+  cp -r "$d/report" "$d/batches" "$d/manifest.json" "$OUT/runs/$n/" 2>/dev/null
+done
+echo "total $(( $(date +%s) - start )) s"
