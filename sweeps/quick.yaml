@@ -27,9 +27,11 @@ description: liquid-vapour coexistence of a slab at three temperatures
 scene:
   name: slab                # quench | slab | droplet | bubble
   n_particles: auto         # sized so both phases hold a bulk plateau at the
-                            # hottest temperature (here 427 particles, 47.7 x 11.9)
+                            # hottest temperature (here 366 particles, 43 x 10.8)
   aspect_ratio: 4.0         # box length along x / the other lengths
   slab_fraction: 0.4        # share of the box length filled by liquid at the start
+  vapour_floor_factor: 0.0  # start the vapour at its exact density: at m = 1 it is a few
+                            # lone particles that condense, the fewer the sooner
   h: 2.5                    # support radius of the repulsive kernel
   H: 5.0                    # support radius of the cohesive kernel (H >= h; typically 2h)
   eta: 0.5                  # shear viscosity: damps the sound modes of the slab
@@ -39,7 +41,7 @@ scene:
 # The grid: every temperature x every M x `replicas` independent replicas.
 # Each axis is a list, a single number, {start, stop, num} (evenly spaced,
 # both ends included) or {start, stop, step}.
-temperatures: [0.6, 0.7, 0.8]
+temperatures: [0.6, 0.65, 0.7]
 M: [1.0]                    # gradient coefficient of the capillary tensor (>= 0; 0 = off)
 replicas: 2
 

@@ -471,3 +471,50 @@ def test_field_tension_reported_beside_the_virial_tension():
                                field.mean("replica").values, rtol=1e-12)
     np.testing.assert_allclose(it.surface_tension_ratio.values, 4.0, atol=0.1)
     np.testing.assert_allclose(it.surface_tension_field_ratio.values, 1.0, atol=0.03)
+
+
+def test_floor_limited_vapour_is_nan_with_its_flag_in_every_table_and_figure(tmp_path):
+    """Vapour below VAPOUR_RESOLUTION x the floor at T = 0.8 and 0.9 (floor 0.1: limit 0.15):
+    no vapour number there in the table, the CSV, derived.nc or the report, the count of
+    floor-limited replicas instead; the liquid of the same replicas stays; the phase diagram
+    draws the floor and marks the unresolved points in its legend."""
+    ds, truth = make_sweep(temperatures=(0.8, 0.9, 1.0, 1.1), Ms=(1.0,), floor=0.1, slab=False)
+    t = A.coexistence_table(ds)
+    limited = truth["rho_gas"] < 0.15
+    assert limited.tolist() == [True, True, False, False]
+    assert np.all(np.isnan(t.rho_gas.values[limited])) and np.all(np.isfinite(t.rho_liquid.values))
+    assert t.n_vapour_floor_limited.values[limited].tolist() == [[6], [6]]
+    assert np.all(np.isnan(t.order_parameter.values[limited]))   # needs both phases
+    paths = A.analyze(ds, tmp_path)
+    rows = list(csv.DictReader(open(paths["coexistence_csv"])))
+    assert [r["rho_gas"] == "" for r in rows] == [True, True, False, False]
+    der = xr.open_dataset(paths["derived_nc"])
+    assert int(der.n_vapour_floor_limited.sum()) == 12
+    der.close()
+    rep = open(paths["report_md"]).read()
+    assert "| 0.8 | 1 | ok 6 | floor_limited 6 |" in rep
+    assert "not resolved" in open(paths["summary_txt"]).read()
+    fig = F.phase_diagram(t)
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert any(lab.startswith("density floor") for lab in labels)
+    assert "vapour not resolved: 2 (T, M) points" in labels
+    # the fit needs both phases at 5 temperatures: refused, drawn as text, not as a point
+    fit = A.estimate_critical_point(t)
+    assert not fit.success
+    fig = F.phase_diagram(t, refused=fit.message)
+    assert any("refused" in txt.get_text() for txt in fig.axes[0].texts)
+
+
+def test_replica_and_time_errors_are_both_reported_and_the_larger_is_quoted():
+    """One replica per point: no spread over replicas (NaN), the quoted error is the one from
+    the replica's own time blocks; with many replicas of tiny time errors, the spread rules."""
+    ds, _ = make_sweep(temperatures=(0.8,), Ms=(1.0,), n_rep=1, time_error=0.002, slab=False)
+    t = A.coexistence_table(ds)
+    assert np.isnan(t.rho_liquid_se.item())
+    assert t.rho_liquid_se_time.item() == pytest.approx(0.002)
+    assert t.rho_liquid_err.item() == pytest.approx(0.002)
+    ds, _ = make_sweep(temperatures=(0.8,), Ms=(1.0,), n_rep=8, noise=0.01, time_error=1e-5,
+                       slab=False)
+    t = A.coexistence_table(ds)
+    assert t.rho_liquid_err.item() == pytest.approx(t.rho_liquid_se.item())
+    assert t.rho_liquid_se_time.item() == pytest.approx(1e-5 / np.sqrt(8))

@@ -8,8 +8,8 @@ densities are measured on that field:
 
 1. The field rho(g) = sum_j m_j W(|g - x_j|, h) on a periodic grid of spacing h/4
    (`warpvdw.interfaces.replica_fields`).
-2. The two phases are split at Otsu's threshold (the split that maximises the between-class
-   variance) of the field smoothed once more by a Gaussian of width h, so that single
+2. The two phases are split at the isodata threshold (midway between the means of the two
+   classes, iterated from Otsu's) of the field smoothed once more by a Gaussian of width h, so that single
    particles neither punch holes into the liquid nor lift spots of vapour into the dense
    class; each grid point gets its signed distance s to the phase boundary (positive in the
    dense phase; periodic Euclidean distance transform).
@@ -18,7 +18,10 @@ densities are measured on that field:
    the radial profile for a droplet, a bubble or the domains of a quench.
 4. The bulk of a phase is where |s - s0| >= BULK_DEPTH w (there the tanh is within 0.5 % of
    the phase contrast of its limit). A phase has a plateau when its bulk is at least
-   PLATEAU_DEPTH h deep. Its density for the sample is the mean field over its bulk.
+   PLATEAU_DEPTH h deep and flat: its deeper half and its half next to the interface differ
+   by less than FLATNESS of its density over the window (the non-local cohesion can bend
+   the profile over a range H that the tanh width does not see). Its density for the sample
+   is the mean field over its bulk.
 5. The phases are separated when the contrast between the cores of the phases (farther than w
    from the boundary) exceeds CONTRAST_SIGMA times the field's own spread there: split noise
    of a homogeneous fluid has no contrast.
@@ -62,7 +65,8 @@ from scipy.optimize import curve_fit
 
 from .interfaces import replica_fields
 from .measurement import Measurement
-from .timeseries import MIN_WINDOW_SAMPLES, averaging_window_start, stationarity
+from .timeseries import (MIN_WINDOW_SAMPLES, averaging_window_start, standard_error,
+                         stationarity)
 
 #: The phase mask is drawn on the field smoothed by a Gaussian of this many h.
 MASK_SMOOTHING = 1.0
@@ -77,6 +81,11 @@ CONTRAST_SIGMA = 4.0
 VAPOUR_RESOLUTION = 1.5
 #: A phase needs a plateau in at least this share of the window's separated samples.
 PLATEAU_SHARE = 0.75
+#: A bulk region is flat when its density changes from its edge half to its deep half by
+#: less than this share of its value, or by less than three errors of that change over the
+#: window. The bulk mean then lies within about half of it of the deep value: within half
+#: the accuracy asked of each phase (1 % liquid, 5 % vapour).
+FLATNESS = {"liquid": 0.01, "vapour": 0.05}
 
 STATUS_VALUES = ("ok", "unstable", "not_separated", "no_plateau", "coarsening",
                  "not_equilibrated", "pending")
@@ -85,6 +94,24 @@ VAPOUR_STATUS_VALUES = ("ok", "floor_limited", "unstable", "not_separated", "no_
 
 
 # ----------------------------------------------------------------------------- one field
+def phase_threshold(values, tol: float = 1e-9) -> float:
+    """Threshold between the two phases of a field: the isodata (Ridler-Calvard) iteration
+    t = (mean below t + mean above t) / 2, started from Otsu's threshold. Otsu alone drifts
+    into the tail of the larger, narrower class (a vapour that fills most of the box)."""
+    v = np.asarray(values, float).ravel()
+    v = v[np.isfinite(v)]
+    t = otsu_threshold(v)
+    for _ in range(100):
+        lo, hi = v[v <= t], v[v > t]
+        if not (lo.size and hi.size):
+            return t
+        new = 0.5 * (lo.mean() + hi.mean())
+        if abs(new - t) <= tol * max(abs(t), 1.0):
+            return float(new)
+        t = new
+    return float(t)
+
+
 def otsu_threshold(values, bins: int = 256) -> float:
     """Otsu's threshold of a set of values: the split maximising the between-class variance."""
     v = np.asarray(values, float).ravel()
@@ -164,6 +191,8 @@ class PhaseSample:
         width: w of the interface fit.
         contrast, spread: core contrast and the pooled standard deviation of the field there.
         liquid_depth, vapour_depth: how deep each bulk region is (plateau when >= PLATEAU_DEPTH h).
+        liquid_tilt, vapour_tilt: mean field of the deeper half of each bulk region minus that
+            of its half next to the interface (0 on a flat plateau).
         n_domains: connected regions of the dense phase (periodic).
     """
 
@@ -175,10 +204,25 @@ class PhaseSample:
     spread: float
     liquid_depth: float
     vapour_depth: float
+    liquid_tilt: float
+    vapour_tilt: float
     n_domains: int
 
 
-_NO_PHASES = PhaseSample(False, *(math.nan,) * 7, 0)
+_NO_PHASES = PhaseSample(False, *(math.nan,) * 9, 0)
+
+
+def _bulk(field, depth, plateau: float) -> tuple[float, float, float]:
+    """(mean, tilt, thickness) of the field over the points of depth >= 0 (depth: distance
+    beyond the start of the bulk); mean and tilt NaN unless the region is ``plateau`` deep."""
+    inside = depth >= 0.0
+    thickness = float(depth.max())
+    if not inside.any() or thickness < plateau:
+        return math.nan, math.nan, thickness
+    d, f = depth[inside], field[inside]
+    deep = d >= np.median(d)
+    tilt = float(f[deep].mean() - f[~deep].mean()) if (~deep).any() else 0.0
+    return float(f.mean()), tilt, thickness
 
 
 def fit_interface(s, field, bin_width: float):
@@ -224,7 +268,7 @@ def sample_phases(field, cell, h: float) -> PhaseSample:
     # single particles neither punches holes into the liquid nor lifts spots of the vapour
     # into the dense class (which would bias the vapour's mean low)
     smooth = gaussian_filter(field, sigma=MASK_SMOOTHING * h / np.asarray(cell, float), mode="wrap")
-    dense = smooth > otsu_threshold(smooth)
+    dense = smooth > phase_threshold(smooth)
     if dense.all() or not dense.any():
         return _NO_PHASES
     s = signed_distance(dense, cell)
@@ -237,17 +281,14 @@ def sample_phases(field, cell, h: float) -> PhaseSample:
     # a thin slab too; the densities only on the bulk (BULK_DEPTH widths)
     core_l, core_v = field[s >= s0 + w], field[s <= s0 - w]
     if not (core_l.size and core_v.size):
-        return PhaseSample(False, math.nan, math.nan, w, math.nan, math.nan, math.nan, math.nan,
-                           n_domains)
+        return PhaseSample(False, *(math.nan,) * 2, w, *(math.nan,) * 6, n_domains)
     contrast = float(core_l.mean() - core_v.mean())
     spread = math.sqrt(0.5 * (core_l.var() + core_v.var()))
     separated = bool(contrast > CONTRAST_SIGMA * spread)
-    liquid_depth = float(s.max() - (s0 + BULK_DEPTH * w))
-    vapour_depth = float((s0 - BULK_DEPTH * w) - s.min())
     plateau = PLATEAU_DEPTH * h
-    rl = float(field[s >= s0 + BULK_DEPTH * w].mean()) if liquid_depth >= plateau else math.nan
-    rv = float(field[s <= s0 - BULK_DEPTH * w].mean()) if vapour_depth >= plateau else math.nan
-    return PhaseSample(separated, rl, rv, w, contrast, spread, liquid_depth, vapour_depth,
+    rl, tilt_l, depth_l = _bulk(field, s - (s0 + BULK_DEPTH * w), plateau)
+    rv, tilt_v, depth_v = _bulk(field, (s0 - BULK_DEPTH * w) - s, plateau)
+    return PhaseSample(separated, rl, rv, w, contrast, spread, depth_l, depth_v, tilt_l, tilt_v,
                        n_domains)
 
 
@@ -263,7 +304,8 @@ class Verdict:
 
 
 def judge_phase(series, separated, phase: str, *, quench: bool = False, domains=None,
-                widths=None, h: float | None = None, floor: float | None = None) -> Verdict:
+                widths=None, tilts=None, h: float | None = None,
+                floor: float | None = None) -> Verdict:
     """Verdict on one phase from its per-sample bulk densities over the averaging window.
 
     Args:
@@ -275,6 +317,9 @@ def judge_phase(series, separated, phase: str, *, quench: bool = False, domains=
         domains: (S,) dense domains per sample (for ``quench``).
         widths: (S,) fitted interface widths w, and h: the kernel support, to say how thick a
             phase must be for a plateau.
+        tilts: (S,) deep-half minus edge-half density of the bulk region (`PhaseSample`): a
+            bulk whose mean tilt exceeds FLATNESS[phase] of its density, and three of its
+            errors, is no plateau.
         floor: the density floor m W(0, h); with it, a density below VAPOUR_RESOLUTION x floor
             is ``floor_limited``.
     """
@@ -303,6 +348,17 @@ def judge_phase(series, separated, phase: str, *, quench: bool = False, domains=
         return Verdict("floor_limited", math.nan, math.nan,
                        f"{phase} density {st.mean:.4g} < {VAPOUR_RESOLUTION:g} x the density floor "
                        f"m W(0, h) = {floor:.4g}")
+    if tilts is not None:
+        tilt = np.asarray(tilts, float)[have]
+        tilt = tilt[np.isfinite(tilt)]
+        mean_tilt = float(tilt.mean()) if tilt.size else 0.0
+        err = standard_error(tilt) if tilt.size >= 2 else 0.0
+        if abs(mean_tilt) > FLATNESS[phase] * abs(st.mean) and \
+                not abs(mean_tilt) <= 3.0 * err:
+            return Verdict("no_plateau", math.nan, math.nan,
+                           f"the {phase}'s bulk region is not flat: its deeper half differs from "
+                           f"its edge by {mean_tilt:+.3g} ({100 * mean_tilt / st.mean:+.2g} %; "
+                           f"allowed {100 * FLATNESS[phase]:g} %)")
     if not st.stationary:
         return Verdict("coarsening" if quench and phase == "liquid" else "not_equilibrated",
                        math.nan, math.nan, f"{phase} density {st.reason}")
@@ -310,14 +366,15 @@ def judge_phase(series, separated, phase: str, *, quench: bool = False, domains=
 
 
 def judge(liquid, vapour, separated, floor: float, *, quench: bool = False, domains=None,
-          widths=None, h: float | None = None) -> dict:
+          widths=None, tilts=None, h: float | None = None) -> dict:
     """Verdicts for R replicas from S samples of the averaging window.
 
     Args:
         liquid, vapour: (S, R) bulk densities per sample (NaN: no plateau).
         separated: (S, R) bool.
         floor: density floor m W(0, h).
-        quench, domains (S, R), widths (S, R), h: see `judge_phase`.
+        quench, domains (S, R), widths (S, R), h: see `judge_phase`; tilts: (liquid, vapour)
+            pair of (S, R) arrays.
     Returns:
         dict of (R,) arrays: status, vapour_status, status_reason (object), rho_liquid,
         rho_liquid_err, rho_gas, rho_gas_err (float), vapour_resolved (int8).
@@ -331,8 +388,9 @@ def judge(liquid, vapour, separated, floor: float, *, quench: bool = False, doma
     for r in range(R):
         extra = dict(domains=None if domains is None else np.asarray(domains)[:, r],
                      widths=None if widths is None else np.asarray(widths)[:, r], h=h)
-        lv = judge_phase(liquid[:, r], separated[:, r], "liquid", quench=quench, **extra)
-        vv = judge_phase(vapour[:, r], separated[:, r], "vapour", floor=floor, **extra)
+        tl, tv = (None, None) if tilts is None else (np.asarray(t)[:, r] for t in tilts)
+        lv = judge_phase(liquid[:, r], separated[:, r], "liquid", quench=quench, tilts=tl, **extra)
+        vv = judge_phase(vapour[:, r], separated[:, r], "vapour", floor=floor, tilts=tv, **extra)
         out["status"][r], out["vapour_status"][r] = lv.status, vv.status
         out["rho_liquid"][r], out["rho_liquid_err"][r] = lv.value, lv.error
         out["rho_gas"][r], out["rho_gas_err"][r] = vv.value, vv.error
@@ -357,27 +415,30 @@ class CoexistenceObserver:
         n_samples = params.steps // params.sample_every + 1
         self.n_samples = n_samples
         self.start = averaging_window_start(n_samples)
-        self.rows = {}     # sample index -> (R, 5): separated, rho_l, rho_v, width, domains
+        # sample index -> (R, 7): separated, rho_l, rho_v, width, domains, tilt_l, tilt_v
+        self.rows = {}
 
     def sample(self, batch, index, time) -> None:
         # every sample, not only the window's: the series shows how the phases got there
-        row = np.full((batch.n_replicas, 5), np.nan)
+        row = np.full((batch.n_replicas, 7), np.nan)
         row[:, 0] = 0.0
         for r, f in enumerate(replica_fields(batch)):
             if f is None:
                 continue
             p = sample_phases(f[0], f[1], self.h)
-            row[r] = [float(p.separated), p.rho_liquid, p.rho_vapour, p.width, p.n_domains]
+            row[r] = [float(p.separated), p.rho_liquid, p.rho_vapour, p.width, p.n_domains,
+                      p.liquid_tilt, p.vapour_tilt]
         self.rows[index] = row
 
     def finish(self, batch) -> dict:
         R = batch.n_replicas
-        series = np.full((self.n_samples, R, 5), np.nan)
+        series = np.full((self.n_samples, R, 7), np.nan)
         for k, row in self.rows.items():
             series[k] = row
         window = series[self.start:]
         v = judge(window[:, :, 1], window[:, :, 2], window[:, :, 0] > 0.5, self.floor,
-                  quench=self.quench, domains=window[:, :, 4], widths=window[:, :, 3], h=self.h)
+                  quench=self.quench, domains=window[:, :, 4], widths=window[:, :, 3],
+                  tilts=(window[:, :, 5], window[:, :, 6]), h=self.h)
         out = {name: Measurement(v[name]) for name in
                ("rho_liquid", "rho_liquid_err", "rho_gas", "rho_gas_err", "status",
                 "vapour_status", "status_reason", "vapour_resolved")}

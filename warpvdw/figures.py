@@ -115,8 +115,9 @@ def phase_diagram(table: xr.Dataset, fit=None, *, path=None, ax=None, T_lo: floa
                     fmt="r*", ms=10, capsize=3,
                     label=f"fit: T_c = {fit.T_c:.4g} ± {fit.T_c_err:.2g}")
     elif refused:
-        ax.text(0.02, 0.02, "critical fit refused:\n" + _wrap(refused, 60), transform=ax.transAxes,
-                fontsize=6, va="bottom", ha="left", color="0.3")
+        why = refused[len("refused: "):] if refused.startswith("refused: ") else refused
+        ax.text(0.02, 0.98, "critical-point fit refused:\n" + _wrap(why, 38),
+                transform=ax.transAxes, fontsize=6, va="top", ha="left", color="0.3")
     ax.set_xlabel(r"mass density $\rho$")
     ax.set_ylabel(r"temperature $k_B T/\epsilon$")
     ax.set_title(title or "Liquid-vapour coexistence")

@@ -72,7 +72,8 @@ def cases(quick: bool = False) -> dict:
         n_rep, n_rep_res, n_rep_w = 2, 1, 1
     else:
         eq, prod, every = 1000, 2000, 50
-        slab_box, res_box, width_box = (40.0, 12.0), (30.0, 12.0), (80.0, 12.0)
+        # each slab holds a bulk plateau of both phases at T = 0.8 (warpvdw.scenes.bulk_thickness)
+        slab_box, res_box, width_box = (48.0, 12.0), (48.0, 12.0), (90.0, 12.0)
         droplets = ((10.0, 2), (14.0, 2), (20.0, 1))
         n_rep, n_rep_res, n_rep_w = 4, 2, 2
     base = SceneParameters(temperature=T, M=1.0, equilibration_steps=eq, steps=prod,
@@ -126,14 +127,15 @@ def _rel(value: float, exact: float) -> float:
 
 
 def summarize_slab(ds, exact) -> dict:
-    keys = ("rho_liquid", "rho_gas", "rho_liquid_profile", "rho_gas_profile", "interface_width",
-            "surface_tension", "surface_tension_field", "pressure_normal")
+    keys = ("rho_liquid", "rho_gas", "rho_liquid_peak", "rho_gas_peak", "rho_liquid_profile",
+            "rho_gas_profile", "interface_width", "surface_tension", "surface_tension_field",
+            "pressure_normal")
     out = {k: mean_se(_values(ds, k)) for k in keys}
     out["density_floor"] = float(ds["density_floor"])
-    for k in ("rho_liquid", "rho_liquid_profile"):
+    for k in ("rho_liquid", "rho_liquid_peak", "rho_liquid_profile"):
         out[k]["rel_error"] = _rel(out[k]["mean"], exact.rho_liquid)
         out[k]["within_tolerance"] = bool(abs(out[k]["rel_error"]) <= LIQUID_TOLERANCE)
-    for k in ("rho_gas", "rho_gas_profile"):
+    for k in ("rho_gas", "rho_gas_peak", "rho_gas_profile"):
         out[k]["rel_error"] = _rel(out[k]["mean"], exact.rho_gas)
     out["pressure_normal"]["rel_error"] = _rel(out["pressure_normal"]["mean"], exact.pressure)
     M = float(ds["M"].values[0])
@@ -237,9 +239,11 @@ def markdown(result: dict) -> str:
                   f"{p['equilibration_steps']} + {p['steps']} steps (dt {p['dt']})", "",
                   f"density floor m W(0, h) = {s['density_floor']:.4f}", "",
                   "| quantity | measured (mean ± s.e.) | exact | error |", "|---|---|---|---|"]
-        rows = [("rho_liquid (histogram peak)", "rho_liquid", ex["rho_liquid"]),
+        rows = [("rho_liquid (bulk SPH field; replicas with status ok)", "rho_liquid", ex["rho_liquid"]),
+                ("rho_liquid_peak (particle-density histogram)", "rho_liquid_peak", ex["rho_liquid"]),
                 ("rho_liquid_profile (eq. 4 fit)", "rho_liquid_profile", ex["rho_liquid"]),
-                ("rho_gas (histogram peak)", "rho_gas", ex["rho_gas"]),
+                ("rho_gas (bulk SPH field; vapour_status ok)", "rho_gas", ex["rho_gas"]),
+                ("rho_gas_peak (particle-density histogram)", "rho_gas_peak", ex["rho_gas"]),
                 ("rho_gas_profile (eq. 4 fit)", "rho_gas_profile", ex["rho_gas"]),
                 ("pressure_normal P_N", "pressure_normal", ex["pressure"]),
                 ("interface_width w", "interface_width", None),
