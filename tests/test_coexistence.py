@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from warpvdw.coexistence import (BULK_DEPTH, PLATEAU_DEPTH, VAPOUR_RESOLUTION, count_domains,
-                                 judge, judge_phase, otsu_threshold, phase_threshold,
-                                 sample_phases, signed_distance)
+                                 judge, judge_phase, judge_samples, otsu_threshold,
+                                 phase_threshold, sample_phases, signed_distance)
 from warpvdw.eos import VanDerWaals, coexistence
 from warpvdw.interfaces import grid_density
 from warpvdw.kernels import lucy_second_moment
@@ -229,6 +229,14 @@ def test_cold_slab_keeps_its_liquid_when_the_vapour_condenses():
     assert ds.rho_liquid.item() == pytest.approx(middle, rel=2e-3)
     series = ds.rho_liquid_series.values.ravel()
     assert np.isfinite(series[len(series) // 2:]).all()
+    # the recorded samples re-take the same verdict; a run half as long would be judged on
+    # the second half of its own samples
+    samples = ds.phase_samples.isel(temperature=0, M=0).values
+    floor = float(ds.density_floor)
+    again = judge_samples(samples, floor, params.h)
+    assert again["status"][0] == ds.status.item() and again["rho_liquid"][0] == ds.rho_liquid.item()
+    half = judge_samples(samples, floor, params.h, stop=samples.shape[1] // 2)
+    assert half["status"][0] in ("ok", "no_plateau", "not_equilibrated")
 
 
 def test_issue_quench_gives_no_ok_liquid_off_the_binodal_and_no_critical_point(tmp_path):

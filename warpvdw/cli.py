@@ -74,7 +74,10 @@ def cmd_scene(args) -> int:
         return 2
     from .scenes import bulk_geometry_problems
 
-    geometry = bulk_geometry_problems(args.name, params, [params.temperature], [params.M])
+    try:
+        geometry = bulk_geometry_problems(args.name, params, [params.temperature], [params.M])
+    except ValueError as exc:
+        geometry = [str(exc)]
     if geometry:
         print(f"error: scene parameters: {geometry[0]}", file=sys.stderr)
         return 2

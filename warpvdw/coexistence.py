@@ -401,26 +401,45 @@ def judge(liquid, vapour, separated, floor: float, *, quench: bool = False, doma
 
 
 # ----------------------------------------------------------------------------- observer
+#: What `CoexistenceObserver` records per replica and sample (the ``phase_quantity``
+#: coordinate of ``phase_samples``): what the verdicts are taken from.
+SAMPLE_QUANTITIES = ("separated", "rho_liquid", "rho_vapour", "width", "n_domains",
+                     "liquid_tilt", "vapour_tilt")
+
+
+def judge_samples(samples, floor: float, h: float, quench: bool = False, start: int | None = None,
+                  stop: int | None = None) -> dict:
+    """`judge` over samples [start, stop) of recorded ``phase_samples`` ((R, S, Q) with Q the
+    SAMPLE_QUANTITIES; default window: the second half of [0, stop)). Re-takes a run's
+    verdict on another window, e.g. that of a run stopped at ``stop``."""
+    samples = np.asarray(samples, float)
+    stop = samples.shape[1] if stop is None else int(stop)
+    start = averaging_window_start(stop) if start is None else int(start)
+    w = np.moveaxis(samples[:, start:stop], 0, 1)          # (S, R, Q)
+    q = {name: w[:, :, k] for k, name in enumerate(SAMPLE_QUANTITIES)}
+    return judge(q["rho_liquid"], q["rho_vapour"], q["separated"] > 0.5, floor, quench=quench,
+                 domains=q["n_domains"], widths=q["width"],
+                 tilts=(q["liquid_tilt"], q["vapour_tilt"]), h=h)
+
+
 class CoexistenceObserver:
     """Samples the phases of every replica at every sample and judges them over the averaging
     window at the end (see the module docstring). Runs for every scene
-    (`warpvdw.runner.run_scene`); the per-sample bulk densities go into the dataset as
-    ``rho_liquid_series`` / ``rho_gas_series``, so a verdict can be re-taken on any window
-    (`judge`)."""
+    (`warpvdw.runner.run_scene`). Everything the verdicts read goes into the dataset as
+    ``phase_samples`` (replica, time, phase_quantity), so a verdict can be re-taken on any
+    window (`judge_samples`); the bulk densities also as ``rho_liquid_series`` /
+    ``rho_gas_series``."""
 
     def __init__(self, scene: str, params):
         self.quench = scene == "quench"
         self.h = params.h
         self.floor = params.physics().density_floor(params.mass)
-        n_samples = params.steps // params.sample_every + 1
-        self.n_samples = n_samples
-        self.start = averaging_window_start(n_samples)
-        # sample index -> (R, 7): separated, rho_l, rho_v, width, domains, tilt_l, tilt_v
-        self.rows = {}
+        self.n_samples = params.steps // params.sample_every + 1
+        self.rows = {}     # sample index -> (R, len(SAMPLE_QUANTITIES))
 
     def sample(self, batch, index, time) -> None:
         # every sample, not only the window's: the series shows how the phases got there
-        row = np.full((batch.n_replicas, 7), np.nan)
+        row = np.full((batch.n_replicas, len(SAMPLE_QUANTITIES)), np.nan)
         row[:, 0] = 0.0
         for r, f in enumerate(replica_fields(batch)):
             if f is None:
@@ -431,19 +450,17 @@ class CoexistenceObserver:
         self.rows[index] = row
 
     def finish(self, batch) -> dict:
-        R = batch.n_replicas
-        series = np.full((self.n_samples, R, 7), np.nan)
+        samples = np.full((batch.n_replicas, self.n_samples, len(SAMPLE_QUANTITIES)), np.nan)
         for k, row in self.rows.items():
-            series[k] = row
-        window = series[self.start:]
-        v = judge(window[:, :, 1], window[:, :, 2], window[:, :, 0] > 0.5, self.floor,
-                  quench=self.quench, domains=window[:, :, 4], widths=window[:, :, 3],
-                  tilts=(window[:, :, 5], window[:, :, 6]), h=self.h)
+            samples[:, k] = row
+        v = judge_samples(samples, self.floor, self.h, self.quench)
         out = {name: Measurement(v[name]) for name in
                ("rho_liquid", "rho_liquid_err", "rho_gas", "rho_gas_err", "status",
                 "vapour_status", "status_reason", "vapour_resolved")}
-        out["rho_liquid_series"] = Measurement(series[:, :, 1].T, ("time",))
-        out["rho_gas_series"] = Measurement(series[:, :, 2].T, ("time",))
+        out["rho_liquid_series"] = Measurement(samples[:, :, 1], ("time",))
+        out["rho_gas_series"] = Measurement(samples[:, :, 2], ("time",))
+        out["phase_samples"] = Measurement(samples, ("time", "phase_quantity"),
+                                           {"phase_quantity": list(SAMPLE_QUANTITIES)})
         return out
 
 

@@ -767,8 +767,11 @@ def parse_sweep(text: str, source: str = "sweep", path: str | None = None) -> Sw
     params = SceneParameters(**{**values, "box": tuple(box) if box is not None else None,
                                 **run_vals, "temperature": temps[0], "M": Ms[0]})
     # one geometry for the whole grid: sized for (or checked at) its widest interfaces
-    params = resolve_geometry(model.scene.name, params, temps, Ms)
-    geometry = bulk_geometry_problems(model.scene.name, params, temps, Ms)
+    try:
+        params = resolve_geometry(model.scene.name, params, temps, Ms)
+        geometry = bulk_geometry_problems(model.scene.name, params, temps, Ms)
+    except ValueError as exc:   # a geometry that cannot be built (the message names the key)
+        raise ConfigError([f"scene.{exc}"], source) from None
     if geometry:
         raise ConfigError([f"scene.{p}" for p in geometry], source)
     for w in window_problems(params):

@@ -190,16 +190,22 @@ def resolve_geometry(scene: str, params: SceneParameters, temperatures,
     largest M of the block: slab, x length thickness / min(slab_fraction, 1 - slab_fraction)
     and the other lengths x / aspect_ratio; droplet and bubble, a cubic box. Every length is
     at least 2x the longest support radius. The count fills the phases at their starting
-    densities. Explicit values are returned unchanged."""
+    densities. With an explicit ``box`` only the count is chosen (a quench's at
+    ``mean_density``); an explicit count is returned unchanged."""
     if params.n_particles != "auto":
         return params
     T, M = _sizing_point(temperatures, gradient_coefficients)
     if scene not in TWO_PHASE_SCENES or T is None:
-        return params.replace(n_particles=QUENCH_PARTICLES, box=params.box)
+        if params.box is not None:  # a given box filled at the mean density
+            volume = float(np.prod(params.box))
+            return params.replace(n_particles=max(1, round(params.mean_density * volume / params.mass)))
+        return params.replace(n_particles=QUENCH_PARTICLES)
     need = bulk_thickness(params, T, M)
     physics = params.physics()
     reach = 2.0 * physics.max_support(needed_effects(scene, params, [M]))
-    if scene == "slab":
+    if params.box is not None:      # a given box: only the count is chosen
+        box = list(params.box)
+    elif scene == "slab":
         f = min(params.slab_fraction, 1.0 - params.slab_fraction)
         Lx = max(need / f, reach)
         box = [Lx] + [max(Lx / params.aspect_ratio, reach)] * (params.dim - 1)

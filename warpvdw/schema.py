@@ -47,6 +47,10 @@ ATTRS = {
                               units="mass / volume"),
     "rho_gas_series": dict(long_name="bulk vapour density of the SPH field at each sample (NaN "
                            "where that sample has no vapour plateau)", units="mass / volume"),
+    "phase_samples": dict(long_name="per-sample measurements of the SPH field the verdicts are "
+                          "taken from (warpvdw.coexistence.SAMPLE_QUANTITIES; re-judge a window "
+                          "with warpvdw.coexistence.judge_samples); densities and tilts in mass "
+                          "/ volume, the width in length, flags and counts dimensionless"),
     "rho_liquid_peak": dict(long_name="liquid peak of the particle-density histogram "
                             "(diagnostic; not the coexistence estimate)", units="mass / volume"),
     "rho_gas_peak": dict(long_name="vapour peak of the particle-density histogram (diagnostic: "
