@@ -1,0 +1,141 @@
+#!/usr/bin/env python
+"""What each digit of the coexistence curve costs: error against GPU seconds per state point.
+
+    python benchmarks/coexistence/cost_study.py RUN_DIR=WALL_SECONDS [RUN_DIR=WALL_SECONDS ...] \
+        --out DIR
+
+Each RUN_DIR is a finished sweep directory (`warpvdw run`) and WALL_SECONDS the wall time of
+its whole run (every sample, measurement and file included). For every run and two run
+lengths, the full run and the same run stopped after half its production (its verdicts
+re-taken with `warpvdw.coexistence.judge_samples` on the second half of its own samples), it
+writes per temperature and M: the liquid and vapour densities of the trusted replicas, their
+relative errors against the exact binodal, the verdict counts, and the GPU seconds per state
+point (the run's wall time over its (T, M) points, scaled by the steps of the shorter run).
+Files: ``cost.csv`` (one row per run, length, T, M), ``cost.md`` (the table) and
+``cost.png`` (error against seconds per state point, one panel per phase).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+try:  # allow running from a checkout without installing the package
+    import warpvdw  # noqa: F401
+except ImportError:  # pragma: no cover
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from warpvdw.coexistence import judge_samples  # noqa: E402
+from warpvdw.eos import VanDerWaals  # noqa: E402
+from warpvdw.sweep import open_sweep  # noqa: E402
+
+
+def run_parameters(run_dir: Path) -> dict:
+    """The scene and run parameters of a sweep directory (from its manifest)."""
+    return json.loads((run_dir / "manifest.json").read_text())["identity"]["parameters"]
+
+
+def study_rows(run_dir: Path, wall_s: float) -> list[dict]:
+    """One row per (length, T, M) of one sweep directory."""
+    ds = open_sweep(run_dir).load()
+    fluid = VanDerWaals()
+    floor = float(ds["density_floor"])
+    cfg = run_parameters(run_dir)
+    h = float(cfg["h"])
+    eq, steps, every = cfg["equilibration_steps"], cfg["steps"], cfg["sample_every"]
+    n_samples = ds.sizes["time"]
+    n_points = ds.sizes["temperature"] * ds.sizes["M"]
+    rows = []
+    for length, stop in (("full", n_samples), ("half", (n_samples - 1) // 2 + 1)):
+        prod = (stop - 1) * every
+        seconds = wall_s * (eq + prod) / (eq + steps) / n_points
+        for T in ds.temperature.values:
+            exact = fluid.coexistence(float(T)) if T < fluid.critical_temperature else None
+            for M in ds.M.values:
+                samples = ds.phase_samples.sel(temperature=T, M=M).values     # (R, S, Q)
+                v = judge_samples(samples, floor, h, stop=stop)
+                unstable = ds.status.sel(temperature=T, M=M).values == "unstable"
+                liquid_ok = (v["status"] == "ok") & ~unstable
+                vapour_ok = (v["vapour_status"] == "ok") & ~unstable
+                row = dict(run=run_dir.name, mass=cfg["mass"], h=cfg["h"], length=length,
+                           temperature=float(T), M=float(M), replicas=len(liquid_ok),
+                           seconds_per_state_point=seconds,
+                           n_liquid_ok=int(liquid_ok.sum()), n_vapour_ok=int(vapour_ok.sum()),
+                           density_floor=floor)
+                for phase, ok, key in (("liquid", liquid_ok, "rho_liquid"),
+                                       ("gas", vapour_ok, "rho_gas")):
+                    x = np.asarray(v[key], float)[ok]
+                    mean = float(x.mean()) if x.size else math.nan
+                    se = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
+                    ref = getattr(exact, f"rho_{phase}") if exact is not None else math.nan
+                    row[f"rho_{phase}"] = mean
+                    row[f"rho_{phase}_se"] = se
+                    row[f"rho_{phase}_exact"] = ref
+                    row[f"rho_{phase}_rel_error"] = (mean - ref) / ref if ref == ref else math.nan
+                rows.append(row)
+    return rows
+
+
+def write(rows: list[dict], out: Path) -> None:
+    import pandas as pd
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    df = pd.DataFrame(rows)
+    df.to_csv(out / "cost.csv", index=False)
+    lines = ["| run | length | s / state point | T | M | liquid ok | liquid err % | vapour ok | "
+             "vapour err % |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        def pct(key):
+            v = r[key]
+            return "–" if not np.isfinite(v) else f"{100 * v:+.2f}"
+        lines.append(f"| {r['run']} | {r['length']} | {r['seconds_per_state_point']:.2f} | "
+                     f"{r['temperature']:g} | {r['M']:g} | {r['n_liquid_ok']}/{r['replicas']} | "
+                     f"{pct('rho_liquid_rel_error')} | {r['n_vapour_ok']}/{r['replicas']} | "
+                     f"{pct('rho_gas_rel_error')} |")
+    (out / "cost.md").write_text("\n".join(lines) + "\n")
+    fig = Figure(figsize=(10, 4))
+    FigureCanvasAgg(fig)
+    for k, phase in enumerate(("liquid", "gas")):
+        ax = fig.add_subplot(1, 2, k + 1)
+        for (run, length), g in df.groupby(["run", "length"]):
+            err = np.abs(g[f"rho_{phase}_rel_error"].to_numpy(float))
+            ok = np.isfinite(err)
+            if ok.any():
+                ax.plot(g["seconds_per_state_point"].to_numpy()[ok], 100 * err[ok],
+                        "o" if length == "full" else "s", mfc="none" if length == "half" else None,
+                        label=f"{run}, {length} run")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("GPU seconds per (T, M) state point")
+        ax.set_ylabel(f"|{phase} density error| vs exact binodal (%)")
+        ax.set_title("liquid" if phase == "liquid" else "vapour (where resolved)")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(out / "cost.png", dpi=130)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", help="RUN_DIR=WALL_SECONDS")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args(argv)
+    rows = []
+    for spec in args.runs:
+        path, _, wall = spec.rpartition("=")
+        rows += study_rows(Path(path), float(wall))
+    write(rows, Path(args.out))
+    print(f"wrote {os.path.join(args.out, 'cost.csv')}, cost.md, cost.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
