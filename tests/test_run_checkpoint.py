@@ -67,6 +67,43 @@ def test_resume_really_starts_from_the_checkpoint(tmp_path, monkeypatch):
     assert steps == [PARAMS.equilibration_steps + 2 * PARAMS.sample_every]
 
 
+@pytest.mark.parametrize("damage", ["truncate_batch", "flip_state", "delete_sums"])
+def test_damaged_checkpoint_is_set_aside_and_the_run_starts_over(tmp_path, monkeypatch, damage):
+    """A truncated batch file, a changed loop state or a lost checksum file: the next run
+    says which file and what it does, moves the checkpoint aside, and runs from the start to
+    the same dataset as an uninterrupted run (no BadZipFile on every rerun)."""
+    straight = run_scene("slab", PARAMS, n_replicas=1, device="cpu")
+    stem = tmp_path / "slab"
+    real_save = runner.RunCheckpoint.save
+
+    def save_then_die(self, batch, state):
+        real_save(self, batch, state)
+        raise Killed
+
+    monkeypatch.setattr(runner.RunCheckpoint, "save", save_then_die)
+    with pytest.raises(Killed):
+        run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=stem, checkpoint_every=3)
+    monkeypatch.setattr(runner.RunCheckpoint, "save", real_save)
+    ck = runner.RunCheckpoint(stem)
+    if damage == "truncate_batch":
+        data = ck.batch_path.read_bytes()
+        ck.batch_path.write_bytes(data[: len(data) // 2])
+    elif damage == "flip_state":
+        data = bytearray(ck.state_path.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        ck.state_path.write_bytes(bytes(data))
+    else:
+        ck.sum_path.unlink()
+    steps = []
+    with pytest.warns(RuntimeWarning, match="set aside in .*starts again from its beginning"):
+        again = run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=stem,
+                          checkpoint_every=3, on_batch=lambda b: steps.append(b.step_count))
+    assert steps == [0]                       # from the start, not from the damaged state
+    _compare(straight, again)
+    aside = list(tmp_path.glob("slab.damaged-*"))
+    assert len(aside) == 1 and any(aside[0].iterdir()) and not ck.exists()
+
+
 SWEEP = """
 scene:
   name: quench

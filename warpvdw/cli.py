@@ -25,9 +25,16 @@ def _parse_set(pairs: list[str]) -> dict:
     out = {}
     for item in pairs:
         if "=" not in item:
-            raise SystemExit(f"--set: expected key=value, got {item!r}")
+            raise ValueError(f"--set: expected key=value, got {item!r}")
         key, value = item.split("=", 1)
-        out[key.strip()] = yaml.safe_load(value)
+        key = key.strip()
+        if key in out:
+            raise ValueError(f"--set: {key} given twice ({out[key]!r}, then {value.strip()!r}); "
+                             "give each key once")
+        try:
+            out[key] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ValueError(f"--set: {key}: cannot read {value!r} as a value") from None
     return out
 
 
@@ -49,8 +56,17 @@ def scene_parameters(overrides: dict):
 
 
 def cmd_theory(args) -> int:
+    import math
+
     from .eos import VanDerWaals, theory_report
 
+    for name in ("a", "b", "kb"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v > 0):
+            raise UsageError(f"--{name}: got {v:g}; allowed: a finite number > 0")
+    for T in args.temperature:
+        if not (math.isfinite(T) and T > 0):
+            raise UsageError(f"--temperature: got {T:g}; allowed: a finite number > 0")
     fluid = VanDerWaals(a=args.a, b=args.b, kb=args.kb)
     for T in args.temperature:
         print(theory_report(T, fluid))
@@ -81,8 +97,9 @@ def cmd_scene(args) -> int:
     if geometry:
         print(f"error: scene parameters: {geometry[0]}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from .io import prepare_output_dir
+
+    out = prepare_output_dir(args.out)
     observers = []
     if args.render:
         from .render import FrameRecorder
@@ -128,27 +145,24 @@ def _print_summary(ds) -> None:
 
 
 def cmd_validate(args) -> int:
-    from .config import ConfigError, load_sweep
+    from .config import load_sweep
 
-    try:
-        cfg = load_sweep(args.sweep)
-    except ConfigError as exc:
-        print(str(exc), file=sys.stderr)
-        return 2
+    from .config import ConfigError
+    from .sweep import run_problems
+
+    cfg = load_sweep(args.sweep)
+    problems = run_problems(cfg)
+    if problems:
+        raise ConfigError(problems, args.sweep)
     print(f"{args.sweep}: ok ({cfg.describe()})")
     return 0
 
 
 def cmd_run(args) -> int:
-    from .config import ConfigError
     from .sweep import run_sweep
 
-    try:
-        summary = run_sweep(args.sweep, args.out, device=args.device, scheduler=args.scheduler,
-                            workers=args.workers, progress=not args.quiet)
-    except ConfigError as exc:
-        print(str(exc), file=sys.stderr)
-        return 2
+    summary = run_sweep(args.sweep, args.out, device=args.device, scheduler=args.scheduler,
+                        workers=args.workers, progress=not args.quiet)
     print(summary.report())
     return 0 if summary.ok else 1
 
@@ -163,10 +177,15 @@ def cmd_status(args) -> int:
 
 def cmd_analyze(args) -> int:
     from .analysis import analyze
+    from .io import prepare_output_dir
     from .sweep import open_sweep
 
-    ds = open_sweep(args.dir)
-    paths = analyze(ds, args.out)
+    try:
+        ds = open_sweep(args.dir)
+    except FileNotFoundError as exc:
+        raise UsageError(f"{args.dir}: {str(exc).split(': ', 1)[-1]}; allowed: a directory "
+                         "written by `warpvdw run`") from None
+    paths = analyze(ds, prepare_output_dir(args.out))
     for name, p in paths.items():
         print(f"{name}: {p}")
     print(Path(paths["summary_txt"]).read_text(), end="")
@@ -246,7 +265,29 @@ def main(argv=None) -> int:
             resolve_device(args.device)
         except ValueError as exc:
             parser.error(str(exc))
-    return args.func(args)
+    from .config import ConfigError
+    from .io import OutputError
+
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted{_resume_hint(args)}", file=sys.stderr)
+        return 130
+    except (UsageError, ConfigError, OutputError) as exc:   # the user's input: one line, no trace
+        print(f"error: {exc}" if isinstance(exc, (UsageError, OutputError)) else str(exc),
+              file=sys.stderr)
+        return 2
+
+
+class UsageError(ValueError):
+    """A command-line value that cannot be used (the message names the option)."""
+
+
+def _resume_hint(args) -> str:
+    if getattr(args, "command", None) == "run":
+        return (f": finished batches and checkpoints are kept in {args.out}; run the same "
+                "command again to resume")
+    return ""
 
 
 if __name__ == "__main__":  # pragma: no cover

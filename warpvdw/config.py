@@ -577,7 +577,10 @@ def _check_run_values(v: dict, chk: _Checker, prefix: tuple = ()) -> None:
     se = v["sample_every"]
     if chk.number(loc("sample_every"), se, ge=1, integer=True) and steps_ok:
         if se > v["steps"]:
-            chk.add(loc("sample_every"), se, f"1 <= sample_every <= steps = {v['steps']}")
+            default = se == SceneParameters.sample_every
+            chk.add(loc("sample_every"), se, f"1 <= sample_every <= steps = {v['steps']}"
+                    + (f" (sample_every is at its default {se}: set it with steps, e.g. "
+                       f"sample_every={max(1, v['steps'] // 20)})" if default else ""))
         elif v["steps"] % se:
             chk.warnings.append(f"{format_path(loc('steps'))} = {v['steps']} is not a multiple of "
                                 f"sample_every = {se}: the last {v['steps'] % se} steps are not run")
@@ -801,9 +804,15 @@ def load_sweep(path) -> SweepConfig:
     """
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError([f"cannot read the file: {exc.strerror or exc}"], str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError([f"not a text file: byte {exc.start} is not UTF-8; allowed: a YAML "
+                           "sweep file (see sweeps/*.yaml)"], str(path)) from None
+    if "\x00" in text:
+        raise ConfigError(["not a text file (it holds NUL bytes); allowed: a YAML sweep file "
+                           "(see sweeps/*.yaml)"], str(path))
     return parse_sweep(text, source=str(path), path=str(p))
 
 

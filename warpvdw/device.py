@@ -31,10 +31,9 @@ def resolve_device(name: str | None = None) -> str:
         return name
     index = 0 if name == "cuda" else int(name.split(":")[1])
     if index >= n_gpu:
-        raise ValueError(
-            f"device: {name!r} requested but Warp sees {n_gpu} CUDA device(s); use 'cpu' or one of "
-            + (", ".join(f"'cuda:{k}'" for k in range(n_gpu)) or "no GPU")
-        )
+        here = ", ".join(["'cpu'"] + [f"'cuda:{k}'" for k in range(n_gpu)])
+        raise ValueError(f"device: got {name!r}, but Warp sees {n_gpu} CUDA device"
+                         f"{'s' if n_gpu != 1 else ''} here; allowed: {here} or 'auto'")
     return f"cuda:{index}"
 
 

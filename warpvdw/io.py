@@ -1,4 +1,5 @@
-"""Writing datasets safely: a file that exists under its final name is complete."""
+"""Writing safely: an output directory that can be written, and files that exist under their
+final name only when complete."""
 
 import contextlib
 import os
@@ -7,6 +8,27 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
+
+
+class OutputError(ValueError):
+    """An output path that cannot be used; the message names the option and the path."""
+
+
+def prepare_output_dir(path, option: str = "--out") -> Path:
+    """Create the directory ``path`` (and its parents) if needed and check that files can be
+    written in it; an OutputError names ``option``, the path and why, before anything runs."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{option}: {path} is a file; allowed: a directory (created if missing)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".write-test.", dir=path)
+        os.close(fd)
+        os.remove(probe)
+    except OSError as exc:
+        raise OutputError(f"{option}: cannot write in {path} ({exc.strerror or exc}); allowed: "
+                          "a directory you can write") from None
+    return path
 
 
 def _encodable(ds: xr.Dataset) -> xr.Dataset:

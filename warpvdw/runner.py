@@ -12,6 +12,9 @@ recorder of `warpvdw.render`).
 """
 
 import dataclasses
+import hashlib
+import json
+import os
 import pickle
 import warnings
 from pathlib import Path
@@ -30,19 +33,28 @@ from .simulation import Batch
 from .timeseries import averaging_window_start
 from .timestep import apply_time_step, time_step_for_scene
 
-__all__ = ["Measurement", "RunCheckpoint", "run_scene"]
+__all__ = ["DamagedCheckpoint", "Measurement", "RunCheckpoint", "run_scene"]
+
+
+class DamagedCheckpoint(RuntimeError):
+    """A checkpoint that cannot be read back (truncated, changed, or from another version)."""
 
 
 class RunCheckpoint:
     """Checkpoint of a `run_scene` in progress, at a sample boundary: ``PATH.npz`` holds the
     batch (`warpvdw.checkpoint`), ``PATH.run.pkl`` the runner's loop state (next sample,
-    time series, histogram sums, the observers). Both are written atomically, batch first, so a
-    readable loop state always belongs to a complete batch file of the same sample."""
+    time series, histogram sums, the observers), ``PATH.sha256`` the SHA-256 of both. All are
+    written atomically, the checksums last, so a readable loop state always belongs to a
+    complete batch file of the same sample, and a damaged file is found before it is used."""
 
     def __init__(self, path):
         self.path = Path(path)
         self.batch_path = self.path.with_name(self.path.name + ".npz")
         self.state_path = self.path.with_name(self.path.name + ".run.pkl")
+        self.sum_path = self.path.with_name(self.path.name + ".sha256")
+
+    def _files(self) -> tuple[Path, ...]:
+        return (self.batch_path, self.state_path, self.sum_path)
 
     def exists(self) -> bool:
         return self.state_path.exists() and self.batch_path.exists()
@@ -55,22 +67,55 @@ class RunCheckpoint:
         save_checkpoint(batch, self.batch_path)
         with atomic_path(self.state_path) as tmp:
             tmp.write_bytes(payload)
+        sums = {p.name: _sha256(p) for p in (self.batch_path, self.state_path)}
+        with atomic_path(self.sum_path) as tmp:
+            tmp.write_text(json.dumps(sums, sort_keys=True))
 
     def load(self, device):
+        """(batch, loop state); DamagedCheckpoint when a file is missing, does not match its
+        checksum or cannot be read."""
         from .checkpoint import load_checkpoint
 
-        with open(self.state_path, "rb") as f:
-            state = pickle.load(f)
-        batch = load_checkpoint(self.batch_path, device=device)
+        try:
+            sums = json.loads(self.sum_path.read_text())
+            for p in (self.batch_path, self.state_path):
+                if _sha256(p) != sums.get(p.name):
+                    raise DamagedCheckpoint(f"{p}: its SHA-256 does not match {self.sum_path.name}")
+            with open(self.state_path, "rb") as f:
+                state = pickle.load(f)
+            batch = load_checkpoint(self.batch_path, device=device)
+        except DamagedCheckpoint:
+            raise
+        except Exception as exc:  # truncated zip or pickle, bad JSON, missing file, ...
+            raise DamagedCheckpoint(f"{self.path}: {type(exc).__name__}: {exc}") from None
         if batch.step_count != state["step_count"]:
-            raise RuntimeError(f"{self.path}: batch checkpoint (step {batch.step_count}) and run "
-                               f"state (step {state['step_count']}) disagree")
+            raise DamagedCheckpoint(f"{self.path}: batch checkpoint (step {batch.step_count}) and "
+                                    f"run state (step {state['step_count']}) disagree")
         return batch, state
 
+    def set_aside(self) -> Path:
+        """Move the checkpoint's files into ``PATH.damaged-<UTC time>/`` (kept for a look,
+        never read again); returns that folder."""
+        stamp = now().strftime("%Y%m%dT%H%M%SZ")
+        folder = self.path.with_name(f"{self.path.name}.damaged-{stamp}")
+        folder.mkdir(parents=True, exist_ok=True)
+        for p in self._files():
+            if p.exists():
+                os.replace(p, folder / p.name)
+        return folder
+
     def remove(self) -> None:
-        for p in (self.state_path, self.batch_path):
+        for p in self._files():
             if p.exists():
                 p.unlink()
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_coefficients=None,
@@ -129,8 +174,16 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     bar = _progress(progress, params.equilibration_steps + params.steps, f"{scene} x{len(T_rep)}")
     tick = (lambda b: bar.update(1)) if bar is not None else None
 
-    if ckpt is not None and ckpt.exists():
-        batch, loop = ckpt.load(device)
+    resume = ckpt is not None and ckpt.exists()
+    if resume:
+        try:
+            batch, loop = ckpt.load(device)
+        except DamagedCheckpoint as exc:
+            folder = ckpt.set_aside()
+            warnings.warn(f"{exc}; set aside in {folder}; the run starts again from its "
+                          "beginning", RuntimeWarning, stacklevel=2)
+            resume = False
+    if resume:
         for obs, saved in zip(observers, loop.pop("observers")):
             obs.__dict__.update(saved.__dict__)  # keep the caller's observer objects
         time_step, started = loop["time_step"], loop["started"]

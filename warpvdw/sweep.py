@@ -41,8 +41,10 @@ import numpy as np
 import xarray as xr
 
 from . import runner as _runner
-from .config import ConfigError, SweepConfig, load_sweep
+from .config import ConfigError, SweepConfig, load_sweep, parse_sweep
 from .coexistence import STATUS_VALUES
+from .io import prepare_output_dir
+from .resources import BYTES_PER_PARTICLE, memory_problems, time_step_problems
 from .schema import ATTRS, config_hash
 
 BATCHES_DIR = "batches"
@@ -56,8 +58,6 @@ MANIFEST_FORMAT = "warpvdw-sweep/1"
 CPU_BATCH_REPLICAS = 64
 #: Particles per batch aimed at on a GPU (enough to fill an H100-class device).
 GPU_TARGET_PARTICLES = 4_000_000
-#: Conservative device memory per particle (bytes), all arrays, hash grid and RK4 stages.
-BYTES_PER_PARTICLE = {"float32": 1024, "float64": 2048}
 
 GRID_DIMS = ("temperature", "M", "replica")
 
@@ -253,6 +253,7 @@ def run_batch(cfg: SweepConfig, spec: BatchSpec, out_dir, device: str | None = N
     params = batch_parameters(cfg, spec)
     config = batch_config(cfg, spec.temperatures, spec.Ms, spec.replica_start, spec.replica_stop)
     checkpoint = (Path(out_dir) / "checkpoints" / spec.batch_id) if cfg.checkpoint_every else None
+    resumed = checkpoint is not None and _runner.RunCheckpoint(checkpoint).exists()
     ds = _runner.run_scene(cfg.scene, params, temperatures=list(spec.temperatures),
                            gradient_coefficients=list(spec.Ms), n_replicas=spec.n_replicas,
                            device=device, progress=progress, config=config,
@@ -281,7 +282,7 @@ def run_batch(cfg: SweepConfig, spec: BatchSpec, out_dir, device: str | None = N
         failure_path(out_dir, spec.batch_id).unlink()
     counts = _verdict_counts(ds)
     return {"batch_id": spec.batch_id, "state": "finished", "seconds": time.monotonic() - t0,
-            "n_points": spec.n_points, "counts": counts, "device": ds.attrs.get("device", ""),
+            "n_points": spec.n_points, "counts": counts, "resumed": resumed, "device": ds.attrs.get("device", ""),
             "host": socket.gethostname()}
 
 
@@ -428,7 +429,8 @@ def _locked(out: Path):
                              str(out)) from None
         f.seek(0)
         f.truncate()
-        f.write(f"{socket.gethostname()} {os.getpid()}\n")
+        f.write(f"{socket.gethostname()} {os.getpid()} "
+                f"{_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')}\n")
         f.flush()
         yield
     finally:
@@ -456,6 +458,70 @@ def _new_manifest(cfg: SweepConfig, specs: list[BatchSpec], batch_size: int, dev
         "identity": cfg.identity(),
         "batches": [s.to_json() for s in specs],
     }
+
+
+def _finished_batch_ids(out: Path) -> dict[str, int]:
+    """batch id -> points of every complete batch file in ``out`` (attributes only)."""
+    import netCDF4
+
+    found = {}
+    for p in sorted((out / BATCHES_DIR).glob("*.nc")) if (out / BATCHES_DIR).is_dir() else []:
+        try:
+            with netCDF4.Dataset(p, "r") as nc:
+                if int(nc.getncattr("complete")) != 1:
+                    continue
+                n = int(nc.getncattr("replica_stop")) - int(nc.getncattr("replica_start"))
+                found[p.stem] = n * nc.dimensions["temperature"].size * nc.dimensions["M"].size
+        except Exception:
+            continue
+    return found
+
+
+def _recover_tiling(out: Path, cfg: SweepConfig, default: int) -> int | None:
+    """The batch size whose tiling holds every finished batch file of ``out`` (a directory
+    whose manifest was lost), or None when there are none or no candidate size fits."""
+    found = _finished_batch_ids(out)
+    if not found:
+        return None
+    candidates = [c for c in (cfg.batch_size, default, *sorted(set(found.values()), reverse=True))
+                  if c]
+    for size in dict.fromkeys(candidates):
+        if set(found) <= {sp.batch_id for sp in plan_batches(cfg, size)}:
+            return size
+    return None
+
+
+def _rebuilt_manifest(out: Path) -> dict | None:
+    """A manifest rebuilt, in memory, from ``sweep.yaml`` and the finished batch files of a
+    directory that lost its manifest.json; None when that is not possible."""
+    saved = out / SWEEP_COPY
+    if not saved.exists():
+        return None
+    cfg = resolve_time_step(parse_sweep(saved.read_text(), source=str(saved)))
+    size = _recover_tiling(out, cfg, cfg.batch_size or CPU_BATCH_REPLICAS)
+    if size is None:
+        return None
+    return _new_manifest(cfg, plan_batches(cfg, size), size, "unknown (rebuilt)")
+
+
+def lock_holder(out: Path) -> str | None:
+    """'host H, pid P, since T' when a `warpvdw run` holds ``out``'s lock now, else None."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    path = out / LOCK
+    if not path.exists():
+        return None
+    with open(path, "r") as f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            words = f.read().split()
+            host, pid, since = (words + ["?", "?", "?"])[:3]
+            return f"host {host}, pid {pid}, since {since}"
+        fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+    return None
 
 
 def _manifest_specs(manifest: dict) -> list[BatchSpec]:
@@ -549,6 +615,7 @@ class Summary:
         description: the sweep's one-line description.
         n_batches: batches of the sweep.
         ran: ids of batches that finished in this run.
+        resumed: those of them that continued from a checkpoint of an earlier run.
         skipped: ids of batches already finished before this run.
         failed: id -> reason of batches that failed (in this run or before, not yet redone).
         pending: ids of batches neither finished nor failed.
@@ -563,6 +630,7 @@ class Summary:
     description: str
     n_batches: int
     ran: list[str] = field(default_factory=list)
+    resumed: list[str] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
     pending: list[str] = field(default_factory=list)
@@ -582,6 +650,9 @@ class Summary:
              f"  batches: {len(self.ran)} run now, {len(self.skipped)} already done, "
              f"{len(self.failed)} failed, {len(self.pending)} pending, of {self.n_batches} "
              f"({self.elapsed_s:.1f} s)"]
+        if self.resumed:
+            L.append(f"  resumed from checkpoints of an earlier run: {len(self.resumed)} of the "
+                     f"{len(self.ran)} batches run now")
         c = self.replica_counts
         L.append(f"  replicas in finished batches: {format_verdict_counts(c)}")
         if self.ran and not c.get("ok", 0):
@@ -707,6 +778,17 @@ def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus)
 
 # --------------------------------------------------------------------------- run / status
 
+def run_problems(cfg: SweepConfig, device: str | None = None) -> list[str]:
+    """Why the sweep cannot run on ``device`` (default: its own), checked before anything is
+    created: a step at the stability edge, batches or series beyond the machine's memory."""
+    on_cpu = (device or cfg.device or "cpu") == "cpu"
+    replicas = cfg.batch_size or (CPU_BATCH_REPLICAS if on_cpu else 1)
+    problems = memory_problems(cfg.params, min(replicas, cfg.n_points))
+    if problems:   # the step check builds probe replicas: not of a size that does not fit
+        return problems
+    return time_step_problems(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms)
+
+
 def resolve_time_step(cfg: SweepConfig) -> SweepConfig:
     """Replace ``dt: auto`` by the step `warpvdw.timestep.time_step_for_scene` chooses for the
     whole grid (from the configuration alone, on the CPU, so it is the same on every rerun and
@@ -746,7 +828,11 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
             locked directory, an unreachable scheduler or a device that is not there.
     """
     t0 = time.monotonic()
-    cfg = resolve_time_step(load_sweep(sweep_path))
+    cfg = load_sweep(sweep_path)
+    problems = run_problems(cfg, device)
+    if problems:
+        raise ConfigError(problems, str(sweep_path))
+    cfg = resolve_time_step(cfg)
     out = Path(out_dir)
     if scheduler is not None and workers is not None:
         raise SweepError(["--scheduler and --workers: give one (an existing cluster or a local one)"])
@@ -761,13 +847,17 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
 
     if out.exists():
         _check_directory(out, cfg)  # refuse before creating anything
-    with _locked(out):
+    # the device a local run (or a local cluster) will use: checked before anything is created
+    local_probe = None if (use_dask and scheduler is not None) else _probe_or_error(requested)
+    created = not out.exists()
+    prepare_output_dir(out)
+    with _removed_if_unused(out, created), _locked(out):
         manifest = _check_directory(out, cfg)
         notes = []
         with contextlib.ExitStack() as stack:
             client = None
             if use_dask and scheduler is None:
-                probe = _probe_or_error(requested)
+                probe = local_probe
                 resources = {gpu_resource: 1} if probe["device"].startswith("cuda") else None
                 client = stack.enter_context(_dask_client(None, workers, cl, resources))
                 spread = probe["device"].startswith("cuda") and requested in (None, "cuda")
@@ -779,13 +869,19 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
                     raise SweepError([f"device (on the cluster's workers): {exc}"]) from None
                 spread = False
             else:
-                probe = _probe_or_error(requested)
+                probe = local_probe
                 spread = False
             is_cuda = probe["device"].startswith("cuda")
 
             if manifest is None:
                 size = cfg.batch_size or default_batch_size(cfg.params, probe["device"],
                                                             probe.get("free_memory") or None)
+                recovered = _recover_tiling(out, cfg, size)   # a manifest lost, batches kept
+                if recovered is not None and recovered != size:
+                    notes.append(f"{MANIFEST} was missing: rebuilt from {SWEEP_COPY} and the "
+                                 f"finished batch files (their tiling: {recovered} replicas a "
+                                 "batch)")
+                size = recovered or size
                 specs = plan_batches(cfg, size)
                 manifest = _new_manifest(cfg, specs, size, probe["device"])
                 out.mkdir(parents=True, exist_ok=True)
@@ -831,12 +927,27 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
         final = _scan(out, manifest)
         counts, unstable = _replica_outcomes(out, final)
         ran = [r["batch_id"] for r in results if r["state"] == "finished"]
+        resumed = [r["batch_id"] for r in results if r["state"] == "finished" and r.get("resumed")]
         return Summary(out_dir=out, description=description, n_batches=len(final), ran=ran,
-                       skipped=skipped,
+                       skipped=skipped, resumed=resumed,
                        failed={st.spec.batch_id: st.reason for st in final if st.state == "failed"},
                        pending=[st.spec.batch_id for st in final if st.state == "pending"],
                        replica_counts=counts, unstable=unstable,
                        elapsed_s=time.monotonic() - t0, notes=notes)
+
+
+@contextlib.contextmanager
+def _removed_if_unused(out: Path, created: bool):
+    """A directory this run created is removed again when the run fails before writing
+    anything in it but its lock (no empty directory with a .lock left behind)."""
+    try:
+        yield
+    except BaseException:
+        if created and out.is_dir() and {p.name for p in out.iterdir()} <= {LOCK}:
+            with contextlib.suppress(OSError):
+                (out / LOCK).unlink(missing_ok=True)
+                out.rmdir()
+        raise
 
 
 def _probe_or_error(device):
@@ -854,8 +965,15 @@ def sweep_status(out_dir) -> tuple[str, bool]:
     """
     out = Path(out_dir)
     manifest = _read_manifest(out) if out.exists() else None
+    rebuilt = False
+    if manifest is None and out.exists():
+        manifest, rebuilt = _rebuilt_manifest(out), True
     if manifest is None:
+        if out.exists() and (out / SWEEP_COPY).exists():
+            return (f"{out}: {MANIFEST} is missing and no batch has finished: rerun `warpvdw run "
+                    f"{SWEEP_COPY} --out {out}` to plan it again"), False
         return f"{out}: no sweep here (no {MANIFEST}); start one with `warpvdw run SWEEP.yaml --out {out}`", False
+    holder = lock_holder(out)
     states = _scan(out, manifest)
     by = {k: [s for s in states if s.state == k] for k in ("finished", "failed", "pending")}
     grid = manifest["grid"]
@@ -886,7 +1004,14 @@ def sweep_status(out_dir) -> tuple[str, bool]:
             L.append(f"  unstable T={u['temperature']:g} M={u['M']:g} replica={u['replica']}: "
                      f"{u['failure_reason']} at step {u['failure_step']} (batch {u['batch_id']})")
     complete = len(by["finished"]) == len(states)
-    L.append("  complete" if complete else "  incomplete: rerun `warpvdw run` with the same file to finish")
+    if rebuilt:
+        L.insert(1, f"  {MANIFEST} is missing: this view is rebuilt from {SWEEP_COPY} and the "
+                    "finished batch files (the next `warpvdw run` writes it again)")
+    if holder is not None:
+        L.append(f"  running: a `warpvdw run` holds this directory ({holder}); ask again later")
+    else:
+        L.append("  complete" if complete else
+                 "  incomplete: rerun `warpvdw run` with the same file to finish")
     return "\n".join(L), complete
 
 
