@@ -189,8 +189,9 @@ def test_a_failing_write_keeps_the_earlier_files_and_says_what_failed(tmp_path, 
 def test_sigkill_at_random_moments_always_resumes_to_the_same_result(tmp_path):
     """`warpvdw run` killed with SIGKILL at 12 random moments (checkpoints after every sample)
     and rerun each time: the finished sweep equals an uninterrupted run exactly (CPU)."""
-    text = TINY_SWEEP.replace("batch_size: 4", "batch_size: 6\ncheckpoint_every: 1") \
-        .replace("steps: 20", "steps: 60")
+    text = TINY_SWEEP.replace("batch_size: 4", "batch_size: 6\ncheckpoint_every: 2") \
+        .replace("n_particles: 64", "n_particles: 120").replace("steps: 20", "steps: 1500") \
+        .replace("sample_every: 10", "sample_every: 25")      # about 20 s a run
     p = tmp_path / "tiny.yaml"
     p.write_text(text)
     ref, out = tmp_path / "ref", tmp_path / "out"
@@ -203,7 +204,7 @@ def test_sigkill_at_random_moments_always_resumes_to_the_same_result(tmp_path):
                                  "--quiet"], env=env, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
         try:
-            proc.wait(timeout=rng.uniform(1.0, 6.0))
+            proc.wait(timeout=rng.uniform(2.0, 8.0))
         except subprocess.TimeoutExpired:
             os.kill(proc.pid, signal.SIGKILL)
             proc.wait()

@@ -358,3 +358,30 @@ def test_auto_step_long_run(case):
     rates, state = assert_healthy(batch)
     assert mean_temperature(rates, state) == pytest.approx([T, T], rel=2e-3)
     assert rates["rho"].max() > spinodal(T)[1]  # a liquid formed
+
+
+def test_a_frozen_replica_is_retried_alone_at_half_the_step():
+    """`retry_unstable`: the quench above at twice its auto step freezes (negative
+    temperature); with one retry each frozen replica runs again alone at half that step (the
+    auto step), survives, and the dataset records the step and the retry; without it the
+    replica stays unstable with NaN numbers."""
+    from warpvdw.runner import run_scene
+    from warpvdw.timestep import time_step_for_scene
+
+    base = SceneParameters(n_particles=200, initial_temperature=1.5, temperature=0.8, seed=1,
+                           equilibration_steps=100, steps=400, sample_every=25)
+    auto = time_step_for_scene("quench", base, [0.8], [1.0]).dt
+    fast = base.replace(dt=2 * auto)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        plain = run_scene("quench", fast, n_replicas=2, device="cpu")
+        retried = run_scene("quench", fast.replace(retry_unstable=1), n_replicas=2, device="cpu")
+    assert list(plain.status.values.ravel()) == ["unstable", "unstable"]
+    assert np.isnan(plain.mean_temperature.values).all()
+    assert "unstable" not in retried.status.values.ravel()
+    assert retried.retries.values.ravel().tolist() == [1, 1]
+    np.testing.assert_allclose(retried.replica_dt.values.ravel(), auto)
+    assert float(retried.dt) == pytest.approx(2 * auto)
+    assert all("retried alone at dt" in r for r in retried.status_reason.values.ravel())
+    # the retried replica's series cover the same sample times
+    assert retried.mean_temperature.isel(time=-1).values.ravel() == pytest.approx([0.8, 0.8], rel=5e-3)

@@ -58,9 +58,12 @@ B_EXCLUDED = _FLUID.b
 CRITICAL_TEMPERATURE = 8.0 * _FLUID.a / (27.0 * _FLUID.b * _FLUID.kb)
 
 #: Keys of `SceneParameters` that a sweep sets at the top level (not under ``scene:``).
-RUN_KEYS = ("equilibration_steps", "steps", "sample_every", "integrator", "dt", "precision")
+RUN_KEYS = ("equilibration_steps", "steps", "sample_every", "integrator", "dt", "precision",
+            "retry_unstable")
 #: Keys of `SceneParameters` that come from the grid.
 GRID_KEYS = {"temperature": "temperatures", "M": "M"}
+#: Most halvings of the step for a replica frozen by the health check (`retry_unstable`).
+MAX_RETRIES = 4
 #: Largest number of values a range may expand to.
 MAX_AXIS_VALUES = 100_000
 
@@ -204,6 +207,7 @@ class SweepFile(_Strict):
     sample_every: int = SceneParameters.sample_every
     integrator: Literal["verlet", "rk4"] = SceneParameters.integrator  # type: ignore[assignment]
     dt: Union[float, Literal["auto"]] = SceneParameters.dt
+    retry_unstable: int = SceneParameters.retry_unstable
     precision: Literal["float32", "float64"] = SceneParameters.precision  # type: ignore[assignment]
     device: Optional[str] = None
     batch_size: Optional[int] = None
@@ -573,6 +577,7 @@ def _check_run_values(v: dict, chk: _Checker, prefix: tuple = ()) -> None:
         return prefix + (k,)
 
     chk.number(loc("equilibration_steps"), v["equilibration_steps"], ge=0, integer=True)
+    chk.number(loc("retry_unstable"), v["retry_unstable"], ge=0, le=MAX_RETRIES, integer=True)
     steps_ok = chk.number(loc("steps"), v["steps"], ge=1, integer=True)
     se = v["sample_every"]
     if chk.number(loc("sample_every"), se, ge=1, integer=True) and steps_ok:

@@ -263,6 +263,8 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
         "density_bin_bounds": (("density_bin", "nv"), np.stack([edges[:-1], edges[1:]], axis=1)),
         "density_floor": ((), physics.density_floor(params.mass)),
         "dt": ((), batch.dt),
+        "replica_dt": (dims, np.full(shape, batch.dt)),
+        "retries": (dims, np.zeros(shape, dtype=np.int32)),
     }
     for k, v in series.items():
         data[k] = (dims + ("time",), v.reshape(shape + (-1,)))
@@ -294,6 +296,37 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
                     box=" ".join(f"{L:.6g}" for L in batch.box))
     if ckpt is not None:
         ckpt.remove()
+    if params.retry_unstable > 0 and unstable.any():
+        ds = _retry_unstable(ds, scene, params, effects, batch.dt, unstable.reshape(shape),
+                             device=device, config=config)
+    return ds
+
+
+def _retry_unstable(ds: xr.Dataset, scene: str, params: SceneParameters, effects, dt: float,
+                    unstable: np.ndarray, **run) -> xr.Dataset:
+    """Run every frozen replica of ``ds`` again, alone and from its start, at half the step
+    (twice the steps: the same sample times), and put its results in its place: replica k of
+    a block has seed params.seed + k, so alone it starts exactly as it did in the batch. Each
+    retry may retry again, ``params.retry_unstable`` times in all."""
+    half = params.replace(dt=0.5 * dt, steps=2 * params.steps,
+                          sample_every=2 * params.sample_every,
+                          equilibration_steps=2 * params.equilibration_steps,
+                          retry_unstable=params.retry_unstable - 1,
+                          # the same compiled terms as the batch (the thermostat is always on)
+                          effects={k: v for k, v in effects.as_dict().items() if k != "thermostat"})
+    ds = ds.load()
+    for i, j, k in zip(*np.nonzero(unstable)):
+        first = (int(ds.failure_step.values[i, j, k]), str(ds.failure_reason.values[i, j, k]))
+        alone = run_scene(scene, half.replace(seed=int(ds.seed.values[i, j, k])),
+                          temperatures=[float(ds.temperature[i])],
+                          gradient_coefficients=[float(ds.M[j])], n_replicas=1, **run)
+        for name, var in alone.data_vars.items():
+            if name in ds and var.dims[:3] == ("temperature", "M", "replica"):
+                ds[name].values[i, j, k] = var.values[0, 0, 0]
+        ds["retries"].values[i, j, k] += 1
+        ds["status_reason"].values[i, j, k] = (
+            f"retried alone at dt = {0.5 * dt:.4g} after freezing at step {first[0]} "
+            f"({first[1]}); " + str(ds["status_reason"].values[i, j, k])).rstrip("; ")
     return ds
 
 

@@ -69,6 +69,9 @@ class SceneParameters:
         slab_fraction: fraction of the box length filled by liquid (slab), or of the box area
             (droplet, bubble: the disc's share of the area).
         vapour_floor_factor: vapour initial density >= this x m W(0, h).
+        retry_unstable: how many times a replica frozen by the health check is run again,
+            alone and from its start, at half the previous step (twice the steps, the same
+            sample times); the dataset records ``replica_dt`` and ``retries`` per replica.
         pressure_tensor: measure the pair-virial pressure tensor (slab surface tension and
             pressure profiles, droplet/bubble pressures); off for coexistence sweeps, where it
             would cost more than the steps (`warpvdw.interfaces`).
@@ -105,6 +108,7 @@ class SceneParameters:
     slab_fraction: float = 0.4
     vapour_floor_factor: float = 1.1
     pressure_tensor: bool = True
+    retry_unstable: int = 0
     effects: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:

@@ -76,7 +76,11 @@ ATTRS = {
                             units="reduced energy"),
     "density_floor": dict(long_name="lowest density a particle can have, m W(0, h)",
                           units="mass / volume"),
-    "dt": dict(long_name="time step", units=UNITS),
+    "dt": dict(long_name="time step of the batch", units=UNITS),
+    "replica_dt": dict(long_name="time step the replica's results were run at (dt, or a fraction "
+                       "of it after retries)", units=UNITS),
+    "retries": dict(long_name="times the replica was run again alone at half the step after the "
+                    "health check froze it (retry_unstable)", units="1"),
 }
 
 
