@@ -12,4 +12,16 @@ __version__ = "0.1.0"
 from .params import Effects, Physics  # noqa: E402
 from .simulation import Batch  # noqa: E402
 
-__all__ = ["Batch", "Effects", "Physics", "__version__"]
+__all__ = ["Batch", "Effects", "Physics", "__version__", "open_sweep", "run_scene"]
+
+# the sweep and run entry points are imported when first used (they pull in xarray, dask,
+# pydantic): `import warpvdw` alone is enough for `warpvdw.open_sweep(...)`
+_LAZY = {"open_sweep": "warpvdw.sweep", "run_scene": "warpvdw.runner"}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'warpvdw' has no attribute {name!r}")

@@ -15,6 +15,7 @@ import argparse
 import dataclasses
 import json
 import sys
+import warnings
 from pathlib import Path
 
 
@@ -193,8 +194,11 @@ def cmd_analyze(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     parser = argparse.ArgumentParser(prog="warpvdw", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"warpvdw {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("theory", help="exact van der Waals critical point, spinodal and coexistence")
@@ -256,6 +260,7 @@ def main(argv=None) -> int:
         import importlib
 
         return importlib.import_module(FORWARDED[argv[0]]).main(argv[1:])
+    warnings.formatwarning = _one_line_warning
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "device", None) is not None:
@@ -277,6 +282,11 @@ def main(argv=None) -> int:
         print(f"error: {exc}" if isinstance(exc, (UsageError, OutputError)) else str(exc),
               file=sys.stderr)
         return 2
+
+
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    """Warnings as one line on the command line (the source line means nothing to a user)."""
+    return f"warning: {message}\n"
 
 
 class UsageError(ValueError):

@@ -2,17 +2,60 @@
 
 from __future__ import annotations
 
+import os
 import re
+import sys
+import tempfile
 
 import warp as wp
 
 _DEVICE_PATTERN = re.compile(r"^(cpu|cuda|cuda:\d+)$")
 
 
+#: Set by `init_warp` when Warp found no CUDA driver (its own warning is not printed).
+NO_CUDA_DRIVER = "no NVIDIA CUDA driver on this machine"
+_init_notes: list[str] = []
+
+
 def init_warp() -> None:
-    """Initialise Warp once, quietly."""
+    """Initialise Warp once, quietly. Warp's native library prints "Could not find or load the
+    NVIDIA CUDA driver" on every CPU-only machine; that line is caught here and said once,
+    where it matters (`resolve_device` names it when a GPU is asked for); anything else the
+    library prints passes through."""
     wp.config.quiet = True
-    wp.init()
+    if getattr(init_warp, "done", False):
+        return
+    text = _capture_fd2(wp.init)
+    init_warp.done = True
+    kept = []
+    for line in text.splitlines():
+        if "Could not find or load the NVIDIA CUDA driver" in line:
+            _init_notes.append(NO_CUDA_DRIVER)
+        elif line.strip():
+            kept.append(line)
+    if kept:
+        sys.stderr.write("\n".join(kept) + "\n")
+
+
+def _capture_fd2(func) -> str:
+    """Run ``func()`` with the process's file descriptor 2 sent to a temporary file (the
+    native library writes there, below Python's sys.stderr); return what it wrote."""
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stderr (e.g. captured by a tool)
+        func()
+        return ""
+    sys.stderr.flush()
+    saved = os.dup(fd)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), fd)
+        try:
+            func()
+        finally:
+            os.dup2(saved, fd)
+            os.close(saved)
+        tmp.seek(0)
+        return tmp.read().decode(errors="replace")
 
 
 def resolve_device(name: str | None = None) -> str:
@@ -32,8 +75,9 @@ def resolve_device(name: str | None = None) -> str:
     index = 0 if name == "cuda" else int(name.split(":")[1])
     if index >= n_gpu:
         here = ", ".join(["'cpu'"] + [f"'cuda:{k}'" for k in range(n_gpu)])
+        why = f" ({NO_CUDA_DRIVER})" if NO_CUDA_DRIVER in _init_notes else ""
         raise ValueError(f"device: got {name!r}, but Warp sees {n_gpu} CUDA device"
-                         f"{'s' if n_gpu != 1 else ''} here; allowed: {here} or 'auto'")
+                         f"{'s' if n_gpu != 1 else ''} here{why}; allowed: {here} or 'auto'")
     return f"cuda:{index}"
 
 

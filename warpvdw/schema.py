@@ -101,18 +101,72 @@ def _json_default(obj):
 
 
 def git_commit() -> str:
-    """Commit of the warpvdw source tree, or "unknown" outside a git checkout."""
+    """The warpvdw commit the running code comes from, where that is really known, else
+    "unknown" (the version then says what it is).
+
+    - An install from a VCS URL: the commit its PEP 610 ``direct_url.json`` records.
+    - An editable install, or code run from a source tree (e.g. ``PYTHONPATH``): ``git`` in
+      that tree, and only when the tree is warpvdw's own checkout (its top level holds this
+      package and a pyproject.toml naming warpvdw), with "-dirty" for uncommitted changes.
+    - A wheel or a copy from a directory: "unknown". Never the commit of whatever git
+      repository the package happens to be installed in."""
+    here = Path(__file__).resolve().parent
+    info = _direct_url()
+    if info is not None and "vcs_info" in info:
+        return str(info["vcs_info"].get("commit_id", "unknown"))
+    if info is not None and not info.get("dir_info", {}).get("editable", False) and \
+            _installed_here():
+        return "unknown"          # copied at install time: the tree may have moved on since
+    return _checkout_commit(here.parent)
+
+
+def _direct_url() -> dict | None:
+    from importlib import metadata
+
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
+        text = metadata.distribution("warpvdw").read_text("direct_url.json")
+    except metadata.PackageNotFoundError:
+        return None
+    try:
+        return json.loads(text) if text else None
+    except ValueError:
+        return None
+
+
+def _installed_here() -> bool:
+    """Whether this module is the installed distribution's copy (not a tree on sys.path)."""
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("warpvdw")
+        mine = Path(__file__).resolve()
+        return any(Path(dist.locate_file(f)).resolve() == mine for f in dist.files or ())
+    except Exception:
+        return False
+
+
+def _checkout_commit(root: Path) -> str:
+    """HEAD of ``root`` if ``root`` is the top of warpvdw's own git checkout, else unknown."""
+    try:
+        pyproject = (root / "pyproject.toml").read_text()
+    except OSError:
+        return "unknown"
+    if 'name = "warpvdw"' not in pyproject:
+        return "unknown"
+    try:
+        top = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=root,
                              capture_output=True, text=True, timeout=5)
-        if out.returncode == 0:
-            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                                   cwd=Path(__file__).parent, capture_output=True, text=True,
-                                   timeout=5).stdout.strip()
-            return out.stdout.strip() + ("-dirty" if dirty else "")
+        if top.returncode != 0 or Path(top.stdout.strip()).resolve() != root.resolve():
+            return "unknown"
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                              text=True, timeout=5)
+        if head.returncode != 0:
+            return "unknown"
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, capture_output=True, text=True, timeout=5).stdout.strip()
+        return head.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
-        pass
-    return "unknown"
+        return "unknown"
 
 
 def provenance(device: str, config: dict, started: _dt.datetime) -> dict:

@@ -681,7 +681,9 @@ class Summary:
                      + (" ..." if len(self.pending) > max_lines else ""))
         L += [f"  note: {n}" for n in self.notes]
         L.append("  result: " + ("ok" if self.ok else "NOT ok") +
-                 f"; open with warpvdw.sweep.open_sweep({str(self.out_dir)!r})")
+                 f"; open with warpvdw.open_sweep({str(self.out_dir)!r})")
+        if self.ran or self.skipped:
+            L.append(f"  next: warpvdw analyze {self.out_dir} --out {Path(self.out_dir) / 'report'}")
         return "\n".join(L)
 
 
