@@ -42,14 +42,17 @@ import types
 import typing
 import warnings
 from dataclasses import dataclass
+from types import SimpleNamespace
 from pathlib import Path
 from typing import Annotated, Any, Literal, Optional, Union
 
+import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Discriminator, Tag, ValidationError, create_model
 
 from .coexistence import window_problems
 from .params import Effects, Physics
+from .terms import SWITCHES, TERMS
 from .scenes import SCENES, SceneParameters, bulk_geometry_problems, resolve_geometry
 
 # van der Waals constants of the default fluid (DESIGN.md): b sets close packing rho b < 1.
@@ -483,12 +486,18 @@ def _check_scene_values(v: dict, chk: _Checker, prefix: tuple, scene: str | None
     if ok["h"] and ok["H"] and v["H"] < v["h"]:
         chk.add(loc("H"), v["H"], f"H >= h = {v['h']:g} (the cohesive kernel is the long one)")
         ok["H"] = False
-    for k in ("eta", "eta_v", "conductivity", "alpha", "beta", "core_strength", "core_radius"):
-        ok[k] = chk.number(loc(k), v[k], ge=0)
-    if ok["core_strength"] and ok["core_radius"] and ok["h"] and v["core_strength"] > 0 and \
-            not (0 < v["core_radius"] <= v["h"]):
-        chk.add(loc("core_radius"), v["core_radius"],
-                f"0 < core_radius <= h = {v['h']:g} when core_strength > 0")
+    # the terms' coefficients with the ranges their modules declare (warpvdw.terms)
+    for term in TERMS:
+        for c in term.coefficients:
+            if c.name in v and c.name not in ok and not c.only_when_on:
+                ok[c.name] = chk.number(loc(c.name), v[c.name], ge=c.lower,
+                                        gt=c.lower if c.strict else None, le=c.upper,
+                                        allowed=c.allowed())
+    if all(ok.get(k, True) for k in ("core_strength", "core_radius", "h")):
+        for term in TERMS:
+            for problem in (term.check(SimpleNamespace(**v)) if term.check else []):
+                key, _, rest = problem.partition(": ")
+                chk.problems.append(f"{format_path(loc(key))}: {rest}")
     chk.number(loc("initial_temperature"), v["initial_temperature"], gt=0)
     chk.number(loc("histogram_bins"), v["histogram_bins"], ge=2, integer=True)
     chk.number(loc("seed"), v["seed"], ge=0, lt=2**62, integer=True)
@@ -517,11 +526,16 @@ def _check_scene_values(v: dict, chk: _Checker, prefix: tuple, scene: str | None
                 chk.problems.append(f"{format_path(loc('effects') + (name,))}: unknown effect{did}; "
                                     f"allowed: {', '.join(known)}")
                 ok["effects"] = False
-        if ok["effects"] and effects.get("cohesion") is False and effects.get("capillary", True) \
-                and Ms and any(m > 0 for m in Ms):
-            chk.add(loc("effects") + ("cohesion",), False,
-                    "cohesion on when M > 0 (the capillary term is built from the cohesive "
-                    "density), or set effects.capillary: false")
+        if ok["effects"] and Ms:
+            M = np.asarray(Ms, float)
+            for name, term in SWITCHES.items():
+                on = effects.get(name, bool(term.default_on(SimpleNamespace(**v), M))
+                                 if term.default_on else False)
+                for need in term.requires:
+                    if on and effects.get(need) is False:
+                        chk.add(loc("effects") + (need,), False,
+                                f"{need} on while {name} is ({term.summary}), or set "
+                                f"effects.{name}: false")
 
     # close packing of a lone particle: its own kernel weight m W(0, h)
     if ok["h"] and ok["mass"] and ok["dim"]:

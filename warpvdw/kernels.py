@@ -24,6 +24,18 @@ def lucy_normalisation(dim: int) -> float:
     raise ValueError(f"dim: got {dim!r}; allowed: 2 or 3")
 
 
+# Fourier constants of the Lucy kernel (support h, normalised transform W^(k); by quadrature,
+# 2D / 3D), read by the terms' time-step limits (docs/stability.md, "Kernel constants"):
+#: max_k k h W^(k): the SPH gradient (at k h = 3.2).
+KAPPA_GRAD = {2: 1.997, 3: 2.068}
+#: max_k (k h W^(k))^2: the gradient of a gradient.
+KAPPA_GRAD2 = {2: 3.989, 3: 4.276}
+#: L(k) h^2 -> 2 int F h^2: Brookshaw's second derivative as k -> inf.
+KAPPA_LAP = {2: 19.99, 3: 21.0}
+#: max_k k W^ sqrt(L) H^2: the capillary wave (at k H = 4.1).
+KAPPA_CAP = {2: 6.359, 3: 6.815}
+
+
 def lucy_second_moment(dim: int) -> float:
     """sigma^2 / h^2, sigma^2 = int r^2 W(r, h) d^d r the second moment of the Lucy kernel:
     5/28 in 2D, 1/4 in 3D."""

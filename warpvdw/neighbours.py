@@ -47,6 +47,22 @@ def periodic_functions(dim: int, scalar):
 
 
 @functools.lru_cache(maxsize=None)
+def query_function(mode: str):
+    """Warp function ``neighbours(grid, point, radius, replica)``: the hash-grid query of one
+    particle's candidates in ``mode`` (`NEIGHBOUR_MODES`; the replica is the group id in
+    "groups" and unused in "zplanes"), iterated as ``for j in neighbours(...)``."""
+    grouped = mode == "groups"
+
+    @wp.func
+    def neighbours(grid: wp.uint64, point: wp.vec3, radius: float, r: int):
+        if wp.static(grouped):
+            return wp.hash_grid_query(grid, point, radius, r)
+        return wp.hash_grid_query(grid, point, radius)
+
+    return neighbours
+
+
+@functools.lru_cache(maxsize=None)
 def _grid_coordinate_kernel(dim: int, scalar, zplanes: bool):
     vec = wp.types.vector(dim, scalar)
 

@@ -12,6 +12,9 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from .terms import SWITCHES, TERMS
+from .terms.base import Coefficient
+
 
 @dataclass(frozen=True)
 class Physics:
@@ -55,28 +58,7 @@ class Physics:
     speed_limit: float = 1.0e3
 
     def __post_init__(self) -> None:
-        errors = []
-
-        def need(ok: bool, name: str, allowed: str) -> None:
-            if not ok:
-                errors.append(f"{name}: got {getattr(self, name)!r}; allowed: {allowed}")
-
-        need(self.dim in (2, 3), "dim", "2 or 3")
-        for name in ("a", "b", "kb", "h", "H", "speed_limit"):
-            v = getattr(self, name)
-            need(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, "a finite number > 0")
-        for name in ("eta", "eta_v", "conductivity", "alpha", "beta", "core_strength", "core_radius",
-                     "thermostat_tau"):
-            v = getattr(self, name)
-            need(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, "a finite number >= 0")
-        if not errors:
-            need(self.core_strength == 0 or 0 < self.core_radius <= self.h, "core_radius",
-                 f"0 < core_radius <= h = {self.h} when core_strength > 0")
-        if self.adaptive_h:
-            need(self.adke_k > 0, "adke_k", "> 0")
-            need(0 <= self.adke_eps <= 1, "adke_eps", "0 <= adke_eps <= 1")
-            need(0 < self.h_min_factor <= 1, "h_min_factor", "0 < h_min_factor <= 1")
-            need(self.h_max_factor >= 1, "h_max_factor", ">= 1")
+        errors = physics_problems(self)
         if errors:
             raise ValueError("invalid physics parameters:\n  " + "\n  ".join(errors))
 
@@ -94,14 +76,17 @@ class Physics:
         return mass * self.kernel_normalisation / h**self.dim
 
     def max_support(self, effects: "Effects") -> float:
-        """Largest pair distance any active term looks at (sets the hash-grid cell width)."""
+        """Largest pair distance any active term looks at (sets the hash-grid cell width): the
+        largest of the active terms' declared supports, those that scale with h stretched by
+        h_max_factor under ADKE."""
         scale = self.h_max_factor if effects.adaptive_h else 1.0
-        r = self.h * scale
-        if effects.cohesion:
-            r = max(r, self.H * scale)
-        if effects.anti_clumping:
-            r = max(r, self.core_radius)
-        return r
+        reach = 0.0
+        for term in TERMS:
+            if term.support is None or not (term.name is None or getattr(effects, term.name)):
+                continue
+            radius, scales = term.support(self)
+            reach = max(reach, radius * (scale if scales else 1.0))
+        return reach
 
     def force_pass_support(self, effects: "Effects") -> float:
         """Largest pair distance the force pass looks at. With the cohesive force fused into the
@@ -127,26 +112,20 @@ class Effects:
     adaptive_h: bool = False
 
     def __post_init__(self) -> None:
-        if self.capillary and not self.cohesion:
-            raise ValueError("effects: capillary requires cohesion (the capillary tensor is built "
-                             "from the cohesive density rhobar with the long kernel H)")
+        problems = effect_problems(self.as_dict())
+        if problems:
+            raise ValueError("effects: " + "; ".join(problems))
 
     @classmethod
     def from_physics(cls, physics: Physics, gradient_coefficient=(0.0,), thermostat: bool = True,
                      **overrides: bool) -> "Effects":
-        """Default effect set: a term is on when its coefficient is nonzero. ``overrides`` (e.g.
-        ``viscosity=False``) switch terms explicitly; unknown names raise TypeError."""
+        """Default effect set: each term's declared default-on rule (`warpvdw.terms`: on when
+        its coefficient is nonzero, capillary when some M is). ``thermostat`` and
+        ``overrides`` (e.g. ``viscosity=False``) switch terms explicitly; unknown names raise
+        TypeError."""
         M = np.asarray(gradient_coefficient, dtype=float)
-        on = dict(
-            cohesion=True,
-            capillary=bool(np.any(M != 0)),
-            viscosity=physics.eta != 0 or physics.eta_v != 0,
-            artificial_viscosity=physics.alpha != 0 or physics.beta != 0,
-            conduction=physics.conductivity != 0,
-            thermostat=thermostat,
-            anti_clumping=physics.core_strength != 0,
-            adaptive_h=physics.adaptive_h,
-        )
+        on = {name: bool(term.default_on(physics, M)) for name, term in SWITCHES.items()}
+        on["thermostat"] = thermostat
         unknown = set(overrides) - set(on)
         if unknown:
             raise TypeError(f"unknown effect(s) {sorted(unknown)}; known: {sorted(on)}")
@@ -173,3 +152,38 @@ class Effects:
         """Short name, e.g. ``cohesion+capillary+thermostat``."""
         on = [k for k, v in self.as_dict().items() if v]
         return "+".join(on) if on else "none"
+
+
+#: `Physics` fields that belong to no term: the fluid and the health check.
+BASE_COEFFICIENTS = (Coefficient("a", strict=True), Coefficient("speed_limit", strict=True))
+
+
+def physics_problems(physics: Physics) -> list[str]:
+    """Every range problem of ``physics``, 'field: got value; allowed: range', from the terms'
+    declared coefficients (`warpvdw.terms`) and their consistency checks."""
+    errors = []
+    if physics.dim not in (2, 3):
+        errors.append(f"dim: got {physics.dim!r}; allowed: 2 or 3")
+    seen = set()
+    for term in TERMS:
+        for c in term.coefficients:
+            if c.name in seen or (c.only_when_on and not getattr(physics, term.name)):
+                continue
+            seen.add(c.name)
+            if not c.accepts(getattr(physics, c.name)):
+                errors.append(f"{c.name}: got {getattr(physics, c.name)!r}; allowed: {c.allowed()}")
+    for c in BASE_COEFFICIENTS:
+        if c.name not in seen and not c.accepts(getattr(physics, c.name)):
+            errors.append(f"{c.name}: got {getattr(physics, c.name)!r}; allowed: {c.allowed()}")
+    if not errors:
+        for term in TERMS:
+            if term.check is not None:
+                errors += term.check(physics)
+    return errors
+
+
+def effect_problems(switches: dict) -> list[str]:
+    """Switches that are on without a term they require (`Term.requires`)."""
+    return [f"{name} requires {need} ({SWITCHES[name].summary})"
+            for name, term in SWITCHES.items() if switches.get(name)
+            for need in term.requires if not switches.get(need)]

@@ -1,25 +1,22 @@
-"""The rate passes of the smooth-particle van der Waals fluid, generated per effect set.
+"""The rate passes of the smooth-particle van der Waals fluid, composed per effect set from the
+terms' Warp functions (`warpvdw.terms`).
 
-`docs/equations.md` is the specification; this module implements it in three neighbour
-passes (plus two for the adaptive smoothing length):
+`docs/equations.md` is the specification; the passes visit the neighbours three times (plus
+two for the adaptive smoothing length, `warpvdw.terms.adaptive_h`):
 
-1. ``density``: rho_i (kernel h) and rhobar_i (kernel H, only with cohesion). With an isotropic
-   long-range stress (`Effects.cohesion_in_density_pass`: cohesion without capillary or
-   viscosity) A^H = -a for every particle, so this pass also sums the cohesive pair force and
-   work (the kernel-H terms of eq. 15 and 16) into dvdt and dudt, and pass 3 searches only
-   within h: about half the candidate pairs of a pass that reaches H.
-2. ``stress``: the per-particle equation of state and, when capillary or viscosity is on, the
-   gradient pass (velocity gradient, grad and Brookshaw laplacian of rhobar). It stores the
-   pressure tensors already divided by the squared densities:
-       A^h_i = P^h_i / rho_i^2,   P^h = p_rep 1 - 2 eta S - eta_v tr(G) 1          (kernel h)
-       A^H_i = P^H_i / rhobar_i^2, P^H = -a rhobar^2 1 + C (capillary tensor, eq. 3) (kernel H)
-   With neither capillary nor viscosity both are scalars; otherwise d x d matrices.
-3. ``forces``: dv_i/dt and du_i/dt from the symmetric pair forms (eq. 15 and 16), artificial
-   viscosity, conduction and the anti-clumping core (added to the cohesive part of pass 1 when
-   that pass summed it).
+1. ``density``: rho_i (kernel h) and rhobar_i (kernel H, cohesion). With an isotropic
+   long-range stress (`Effects.cohesion_in_density_pass`) this pass also sums the cohesive
+   pair force and work, so pass 3 searches only within h.
+2. ``stress``: the per-particle equation of state (repulsion, cohesion) and, with a tensor
+   stress, the gradient pass (viscosity's velocity gradient, capillary's grad and laplacian
+   of rhobar). It stores A^h = P^h / rho^2 and A^H = P^H / rhobar^2, scalars without a tensor
+   stress, d x d matrices with one.
+3. ``forces``: dv_i/dt and du_i/dt, each term adding its pair contribution in turn
+   (repulsion, artificial viscosity, conduction, cohesion on the tensor path, the core).
 
-`make_rate_kernels` builds the kernels for one (effects, dim, precision, neighbour mode);
-terms that are off are removed at code-generation time with ``wp.static``.
+`make_rate_kernels` builds the kernels for one (effects, dim, precision, neighbour mode): a
+term that is off is absent from the generated code (``wp.static``), and the terms add into
+the accumulators in a fixed order, so an effect set always generates the same arithmetic.
 """
 
 
@@ -29,8 +26,10 @@ from types import SimpleNamespace
 import warp as wp
 
 from .kernels import lucy
-from .neighbours import periodic_functions
+from .neighbours import periodic_functions, query_function
 from .params import Effects
+from .terms import (adaptive_h, anti_clumping, artificial_viscosity, capillary, cohesion,
+                    conduction, repulsion, viscosity)
 
 # Failure codes of a replica (status array); 0 means running.
 STATUS_OK = 0
@@ -49,7 +48,8 @@ STATUS_REASONS = {
 
 @functools.lru_cache(maxsize=None)
 def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNamespace:
-    """Warp kernels for one effect set.
+    """Warp kernels for one effect set: ``pilot_density``, ``adaptive_length`` (ADKE),
+    ``density``, ``stress``, ``forces`` and the types ``vec``, ``mat``, ``stress_t``.
 
     Args:
         effects: the terms to compile in.
@@ -59,72 +59,30 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
     """
     vec = wp.types.vector(dim, scalar)
     mat = wp.types.matrix((dim, dim), scalar)
-    kernel_w, kernel_f = lucy(dim, scalar)
-    grouped = mode == "groups"
-    cohesion = effects.cohesion
-    capillary = effects.capillary
-    viscosity = effects.viscosity
-    art_visc = effects.artificial_viscosity
-    conduction = effects.conduction
-    core = effects.anti_clumping
-    adaptive = effects.adaptive_h
     tensor = effects.tensor_stress
-    fused_cohesion = effects.cohesion_in_density_pass
     stress_t = mat if tensor else scalar
+    types = SimpleNamespace(vec=vec, mat=mat, stress_t=stress_t)
+    density = _density_pass(effects, dim, scalar, mode, types)
+    stress = _stress_pass(effects, dim, scalar, mode, types)
+    forces = _force_pass(effects, dim, scalar, mode, types)
+    pilot, length = adaptive_h.kernels(dim, scalar, mode)
+    return SimpleNamespace(pilot_density=pilot, adaptive_length=length, density=density,
+                           stress=stress, forces=forces, vec=vec, mat=mat, stress_t=stress_t)
 
-    zero = scalar(0.0)
-    half = scalar(0.5)
-    one = scalar(1.0)
-    two = scalar(2.0)
-    inv_dim = scalar(1.0 / dim)
 
+def _density_pass(effects: Effects, dim: int, scalar, mode: str, t):
+    """Pass 1: rho (and rhobar; with the fused cohesion, its pair force and work)."""
+    vec = t.vec
+    kernel_w, _ = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
+    neighbours = query_function(mode)
+    pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
+    coh = cohesion.funcs(dim, scalar, t.stress_t, effects.tensor_stress)
+    cohesive_density, fused_pair, fused_rates = coh["density"], coh["fused_pair"], coh["fused_rates"]
+    with_cohesion = effects.cohesion
+    fused = effects.cohesion_in_density_pass
+    zero = scalar(0.0)
 
-    @wp.func
-    def pair_lengths(hs: wp.array(dtype=scalar), i: int, j: int, h0: scalar, H0: scalar):
-        # symmetrised ADKE lengths h_ij = (h_i + h_j)/2, H_ij = (H0/h0) h_ij; else fixed
-        if wp.static(adaptive):
-            h_ij = half * (hs[i] + hs[j])
-            return h_ij, h_ij * (H0 / h0)
-        return h0, H0
-
-    # ------------------------------------------------------------------ ADKE pilot density
-    @wp.kernel(enable_backward=False, module="unique")
-    def pilot_density(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
-                      x: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
-                      status: wp.array(dtype=wp.int32), mass: wp.array(dtype=scalar), box: vec,
-                      h0: scalar, log_pilot: wp.array(dtype=scalar)):
-        tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
-        r = replica[i]
-        if status[r] != 0:
-            return
-        xi = x[i]
-        s = zero
-        if wp.static(grouped):
-            query = wp.hash_grid_query(grid, points[i], qr, r)
-        else:
-            query = wp.hash_grid_query(grid, points[i], qr)
-        for j in query:
-            d = min_image(xi - x[j], box)
-            rr = wp.dot(d, d)
-            if rr < h0 * h0:
-                s += mass[j] * kernel_w(wp.sqrt(rr), h0)
-        log_pilot[i] = wp.log(s)
-
-    @wp.kernel(enable_backward=False, module="unique")
-    def adaptive_length(log_pilot: wp.array(dtype=scalar), replica: wp.array(dtype=wp.int32),
-                        status: wp.array(dtype=wp.int32), log_mean: wp.array(dtype=wp.float64),
-                        h0: scalar, k: scalar, eps: scalar, h_min: scalar, h_max: scalar,
-                        hs: wp.array(dtype=scalar)):
-        i = wp.tid()
-        r = replica[i]
-        if status[r] != 0:
-            return
-        hi = h0 * k * wp.exp(-eps * (log_pilot[i] - scalar(log_mean[r])))
-        hs[i] = wp.clamp(hi, h_min, h_max)
-
-    # ------------------------------------------------------------------ pass 1: densities
     @wp.kernel(enable_backward=False, module="unique")
     def density(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
                 x: wp.array(dtype=vec), v: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
@@ -140,40 +98,52 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
         xi = x[i]
         s_h = zero
         s_H = zero
-        if wp.static(fused_cohesion):
+        if wp.static(fused):
             vi = v[i]
             grad_sum = vec()
             work = zero
-        if wp.static(grouped):
-            query = wp.hash_grid_query(grid, points[i], qr, r)
-        else:
-            query = wp.hash_grid_query(grid, points[i], qr)
-        for j in query:
+        for j in neighbours(grid, points[i], qr, r):
             d = min_image(xi - x[j], box)
             rr = wp.dot(d, d)
             h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
             dist = wp.sqrt(rr)
             if rr < h_ij * h_ij:
                 s_h += mass[j] * kernel_w(dist, h_ij)
-            if wp.static(cohesion):
+            if wp.static(with_cohesion):
                 if rr < H_ij * H_ij:
-                    s_H += mass[j] * kernel_w(dist, H_ij)
-                    if wp.static(fused_cohesion):
-                        # j == i adds nothing: d = 0 and v_ii = 0
-                        m_grad_W = (-mass[j] * kernel_f(dist, H_ij)) * d
-                        grad_sum += m_grad_W
-                        work += wp.dot(vi - v[j], m_grad_W)
+                    s_H += cohesive_density(mass[j], dist, H_ij)
+                    if wp.static(fused):
+                        grad_sum, work = fused_pair(grad_sum, work, mass[j], dist, H_ij, d,
+                                                    vi - v[j])
         rho[i] = s_h
-        if wp.static(cohesion):
+        if wp.static(with_cohesion):
             rhobar[i] = s_H
         else:
             rhobar[i] = s_h
-        if wp.static(fused_cohesion):
-            # B = A^H_i + A^H_j = -2a: acc -= m_j B grad W, du += m_j B (v_ij . grad W) / 2
-            dvdt[i] = (two * a) * grad_sum
-            dudt[i] = -a * work
+        if wp.static(fused):
+            acc, du = fused_rates(a, grad_sum, work)
+            dvdt[i] = acc
+            dudt[i] = du
 
-    # ------------------------------------------------------------------ pass 2: stress
+    return density
+
+
+def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t):
+    """Pass 2: the equation of state and, with a tensor stress, the gradient pass."""
+    vec, mat, stress_t = t.vec, t.mat, t.stress_t
+    _, kernel_f = lucy(dim, scalar)
+    min_image, _ = periodic_functions(dim, scalar)
+    neighbours = query_function(mode)
+    pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
+    pressure, sound, _, _ = repulsion.funcs(dim, scalar, stress_t, effects.tensor_stress)
+    cohesive_temperature = cohesion.funcs(dim, scalar, stress_t, effects.tensor_stress)["temperature"]
+    visc_gradient, visc_stress = viscosity.funcs(dim, scalar)
+    cap_gradient, cap_stress = capillary.funcs(dim, scalar)
+    with_cohesion, with_viscosity, with_capillary = (effects.cohesion, effects.viscosity,
+                                                     effects.capillary)
+    tensor = effects.tensor_stress
+    zero = scalar(0.0)
+
     @wp.kernel(enable_backward=False, module="unique")
     def stress(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
                x: wp.array(dtype=vec), v: wp.array(dtype=vec), u: wp.array(dtype=scalar),
@@ -193,66 +163,69 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
             return
         rho_i = rho[i]
         rb_i = rhobar[i]
-        if wp.static(cohesion):
-            T_i = (u[i] + a * rb_i) / kb
+        if wp.static(with_cohesion):
+            T_i = cohesive_temperature(u[i], rb_i, a, kb)
         else:
             T_i = u[i] / kb
         temperature[i] = T_i
-        p_rep = rho_i * kb * T_i / (one - rho_i * b)
-        sound_speed[i] = wp.sqrt(two * kb * wp.max(T_i, zero)) / (one - rho_i * b)
+        p_rep = pressure(rho_i, T_i, kb, b)
+        sound_speed[i] = sound(rho_i, T_i, kb, b)
         if wp.static(tensor):
             xi = x[i]
             vi = v[i]
             G = mat()
             g = vec()
             lap = zero
-            if wp.static(grouped):
-                query = wp.hash_grid_query(grid, points[i], qr, r)
-            else:
-                query = wp.hash_grid_query(grid, points[i], qr)
-            for j in query:
+            for j in neighbours(grid, points[i], qr, r):
                 d = min_image(xi - x[j], box)
                 rr = wp.dot(d, d)
                 h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
                 dist = wp.sqrt(rr)
-                if wp.static(viscosity):
+                if wp.static(with_viscosity):
                     if rr < h_ij * h_ij:
-                        grad_w = -kernel_f(dist, h_ij) * d
-                        G += (mass[j] / rho[j]) * wp.outer(v[j] - vi, grad_w)
-                if wp.static(capillary):
+                        G = visc_gradient(G, mass[j], rho[j], v[j] - vi, -kernel_f(dist, h_ij) * d)
+                if wp.static(with_capillary):
                     if rr < H_ij * H_ij:
-                        f_H = kernel_f(dist, H_ij)
-                        w_j = mass[j] / rhobar[j] * (rhobar[j] - rb_i)
-                        g += w_j * (-f_H * d)
-                        lap += two * w_j * f_H
+                        g, lap = cap_gradient(g, lap, mass[j], rhobar[j], rb_i,
+                                              kernel_f(dist, H_ij), d)
             ident = wp.identity(n=wp.static(dim), dtype=scalar)
             P_h = p_rep * ident
-            if wp.static(viscosity):
-                div_v = wp.trace(G)
-                S = half * (G + wp.transpose(G)) - (div_v * inv_dim) * ident
-                P_h = P_h - (two * eta) * S - (eta_v * div_v) * ident
+            if wp.static(with_viscosity):
+                P_h = visc_stress(P_h, G, eta, eta_v)
                 velocity_gradient[i] = G
             P_H = (-a * rb_i * rb_i) * ident
-            if wp.static(capillary):
-                M = gradient_coefficient[r]
-                P_H = P_H - (M * (rb_i * lap + half * wp.dot(g, g))) * ident + M * wp.outer(g, g)
+            if wp.static(with_capillary):
+                P_H = cap_stress(P_H, gradient_coefficient[r], rb_i, lap, g)
                 grad_rhobar[i] = g
                 lap_rhobar[i] = lap
             stress_h[i] = P_h / (rho_i * rho_i)
-            if wp.static(cohesion):
+            if wp.static(with_cohesion):
                 stress_H[i] = P_H / (rb_i * rb_i)
         else:
             stress_h[i] = p_rep / (rho_i * rho_i)
-            if wp.static(cohesion):
+            if wp.static(with_cohesion):
                 stress_H[i] = -a
 
-    # ------------------------------------------------------------------ pass 3: forces
-    @wp.func
-    def pair_work(A: stress_t, vij: vec, grad_w: vec) -> scalar:
-        if wp.static(tensor):
-            return wp.dot(vij, A * grad_w)
-        else:
-            return A * wp.dot(vij, grad_w)
+    return stress
+
+
+def _force_pass(effects: Effects, dim: int, scalar, mode: str, t):
+    """Pass 3: every term adds its pair contribution to dv/dt and du/dt, in a fixed order."""
+    vec, stress_t = t.vec, t.stress_t
+    _, kernel_f = lucy(dim, scalar)
+    min_image, _ = periodic_functions(dim, scalar)
+    neighbours = query_function(mode)
+    pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
+    repulsion_pair = repulsion.funcs(dim, scalar, stress_t, effects.tensor_stress)[3]
+    cohesion_pair = cohesion.funcs(dim, scalar, stress_t, effects.tensor_stress)["pair"]
+    av_pair = artificial_viscosity.funcs(dim, scalar)
+    heat_pair = conduction.funcs(dim, scalar)
+    core_pair = anti_clumping.funcs(dim, scalar)
+    fused = effects.cohesion_in_density_pass
+    cohesion_tensor = effects.cohesion and effects.tensor_stress
+    with_av, with_heat, with_core = (effects.artificial_viscosity, effects.conduction,
+                                     effects.anti_clumping)
+    zero = scalar(0.0)
 
     @wp.kernel(enable_backward=False, module="unique")
     def forces(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
@@ -274,20 +247,16 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
         xi = x[i]
         vi = v[i]
         A_hi = stress_h[i]
-        if wp.static(fused_cohesion):
+        if wp.static(fused):
             acc = dvdt[i]
             du = dudt[i]
         else:
             acc = vec()
             du = zero
         phi = zero
-        if wp.static(cohesion and tensor):
+        if wp.static(cohesion_tensor):
             A_Hi = stress_H[i]
-        if wp.static(grouped):
-            query = wp.hash_grid_query(grid, points[i], qr, r)
-        else:
-            query = wp.hash_grid_query(grid, points[i], qr)
-        for j in query:
+        for j in neighbours(grid, points[i], qr, r):
             if j == i:
                 continue
             d = min_image(xi - x[j], box)
@@ -299,39 +268,22 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
             if rr < h_ij * h_ij:
                 f_h = kernel_f(dist, h_ij)
                 grad_w = -f_h * d
-                A = A_hi + stress_h[j]
-                acc -= m_j * (A * grad_w)
-                du += half * m_j * pair_work(A, vij, grad_w)
-                if wp.static(art_visc):
-                    vr = wp.dot(vij, d)
-                    if vr < zero:
-                        mu = h_ij * vr / (rr + scalar(0.01) * h_ij * h_ij)
-                        c_ij = half * (sound_speed[i] + sound_speed[j])
-                        rho_ij = half * (rho[i] + rho[j])
-                        Pi = (-alpha * c_ij * mu + beta * mu * mu) / rho_ij
-                        acc -= (m_j * Pi) * grad_w
-                        du += half * m_j * Pi * wp.dot(vij, grad_w)
-                if wp.static(conduction):
-                    du -= m_j / (rho[i] * rho[j]) * two * conductivity * \
-                        (temperature[i] - temperature[j]) * f_h
-            if wp.static(cohesion and tensor):
+                acc, du = repulsion_pair(acc, du, m_j, A_hi + stress_h[j], vij, grad_w)
+                if wp.static(with_av):
+                    acc, du = av_pair(acc, du, m_j, vij, d, rr, h_ij, sound_speed[i],
+                                      sound_speed[j], rho[i], rho[j], alpha, beta, grad_w)
+                if wp.static(with_heat):
+                    du = heat_pair(du, m_j, rho[i], rho[j], conductivity, temperature[i],
+                                   temperature[j], f_h)
+            if wp.static(cohesion_tensor):
                 if rr < H_ij * H_ij:
-                    grad_W = -kernel_f(dist, H_ij) * d
-                    B = A_Hi + stress_H[j]
-                    acc -= m_j * (B * grad_W)
-                    du += half * m_j * pair_work(B, vij, grad_W)
-            if wp.static(core):
-                if rr < core_radius * core_radius:
-                    s = one - rr / (core_radius * core_radius)
-                    acc += (scalar(8.0) * core_strength / (core_radius * core_radius) * s * s * s
-                            / mass[i]) * d
-                    phi += half * core_strength * s * s * s * s
+                    acc, du = cohesion_pair(acc, du, m_j, A_Hi + stress_H[j], vij,
+                                            -kernel_f(dist, H_ij) * d)
+            if wp.static(with_core):
+                acc, phi = core_pair(acc, phi, rr, d, mass[i], core_strength, core_radius)
         dvdt[i] = acc
         dudt[i] = du
-        if wp.static(core):
+        if wp.static(with_core):
             core_energy[i] = phi
 
-    return SimpleNamespace(
-        pilot_density=pilot_density, adaptive_length=adaptive_length, density=density,
-        stress=stress, forces=forces, vec=vec, mat=mat, stress_t=stress_t,
-    )
+    return forces

@@ -28,7 +28,7 @@ from .params import Effects, Physics
 from .physics import STATUS_REASONS, make_rate_kernels
 from .reductions import ReplicaSum
 from .stability import health_kernel
-from .thermostat import thermostat_kernels
+from .terms.thermostat import thermostat_kernels
 
 PRECISIONS = {"float32": wp.float32, "float64": wp.float64}
 _INT_MAX = np.iinfo(np.int32).max

@@ -30,6 +30,10 @@ Integrator stability regions (edges):
   over 1500 steps (the (omega dt)^4 law predicts (300/1500)^(1/4) = 0.67: 0.19), and 0.31-0.34
   x with eta = 0.1, M = 1 (0.31 over 1500 steps). RK4 reaches 0.81 x theory.
 
+Every limit below is declared by its term, beside the term's equations (`warpvdw.terms`:
+``step_limit`` and ``calibration``), and read from there; the Lucy-kernel constants live in
+`warpvdw.kernels`.
+
 Lucy-kernel constants (support radius h, normalised transform W^(k); by quadrature, 2D / 3D):
 
 - max_k k h W^(k)         = 2.00 / 2.07   (SPH gradient, at k h = 3.2)        KAPPA_GRAD
@@ -74,6 +78,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .params import Effects, Physics
+from .terms import TERMS, StepState
 
 #: Default safety factor: the recommended step is this fraction of the smallest calibrated
 #: bound (docs/stability.md: auto dt stable on the hard cases, 2 x auto dt caught).
@@ -87,21 +92,12 @@ CALIBRATION_STEPS = 300
 OSCILLATORY = {"verlet": 2.0, "rk4": 2.0 * math.sqrt(2.0)}
 DISSIPATIVE = {"verlet": 1.0, "rk4": 2.785}
 
-# Lucy-kernel constants by dimension (see the module docstring).
-KAPPA_GRAD = {2: 1.997, 3: 2.068}
-KAPPA_GRAD2 = {2: 3.989, 3: 4.276}
-KAPPA_LAP = {2: 19.99, 3: 21.0}
-KAPPA_CAP = {2: 6.359, 3: 6.815}
-
-#: Measured edge / theory per integrator and effect (docs/stability.md, "Calibration").
-#: The force limit is a guard and not calibrated (1).
-CALIBRATION = {
-    "verlet": {"acoustic": 0.28, "artificial_viscosity": 0.50, "conduction": 1.39,
-               "viscous": 1.23, "capillary": 0.58, "core": 1.9, "force": 1.0},
-    # rk4: acoustic and conduction measured; the others not, Verlet's ratios are used
-    "rk4": {"acoustic": 0.81, "artificial_viscosity": 0.50, "conduction": 1.37,
-            "viscous": 1.23, "capillary": 0.58, "core": 1.9, "force": 1.0},
-}
+#: Measured edge / theory of every limit per integrator (docs/stability.md, "Calibration"),
+#: gathered from the terms' declarations (`warpvdw.terms`); the force limit is a guard, not
+#: calibrated (1).
+CALIBRATION = {integrator: {"force": 1.0, **{name: cal[integrator] for term in TERMS
+                                              for name, cal in term.calibration.items()}}
+               for integrator in ("verlet", "rk4")}
 
 
 @dataclass(frozen=True)
@@ -193,32 +189,16 @@ def stable_time_step(physics: Physics, effects: Effects | None = None, *, rho_ma
     rho_min = max(float(rho_min), 1e-12)
     c = sound_speed(p, rho_max, T_max)
     v_max = float(v_max)
+    state = StepState(physics=p, effects=effects, h=h, H=H, c=c, v_max=v_max, rho_min=rho_min,
+                      rho_max=float(rho_max), M_max=float(M_max), mass=float(mass),
+                      mu_max=mu_max, conduction_rate=conduction_rate, osc=osc, diff=diff)
     theory: dict[str, float] = {}
-
-    theory["acoustic"] = osc * h / (KAPPA_GRAD[d] * (c + v_max)) if c + v_max > 0 else math.inf
-    if effects.artificial_viscosity:
-        mu = 2.0 * v_max if mu_max is None else float(mu_max)
-        theory["artificial_viscosity"] = osc * h / (
-            KAPPA_GRAD[d] * (c + v_max + 1.2 * (p.alpha * c + p.beta * mu)))
-    if effects.viscosity:
-        eta_eff = max(p.eta, 2.0 * p.eta * (1.0 - 1.0 / d) + p.eta_v)
-        if eta_eff > 0:
-            theory["viscous"] = diff * rho_min * h * h / (KAPPA_GRAD2[d] * eta_eff)
-    if effects.conduction and p.conductivity > 0:
-        G = (2.0 * KAPPA_LAP[d] * p.conductivity / (p.kb * rho_min * h * h)
-             if conduction_rate is None else float(conduction_rate))
-        if G > 0:
-            theory["conduction"] = diff / G
-    if effects.capillary and M_max > 0:
-        theory["capillary"] = osc * H * H / (KAPPA_CAP[d] * math.sqrt(M_max * rho_max))
+    for term in TERMS:   # every active term's own limits (repulsion's acoustic one always)
+        if term.step_limit is not None and (term.name is None or getattr(effects, term.name)):
+            theory.update(term.step_limit(state))
     if accel_max is not None and accel_max > 0:
+        # a particle accelerated from rest at a_max crosses h/2 in sqrt(h / a_max): a guard
         theory["force"] = 0.5 * osc * math.sqrt(h / accel_max)
-    if effects.anti_clumping and p.core_strength > 0:
-        sigma = p.core_radius
-        volume = math.pi * sigma**2 if d == 2 else 4.0 / 3.0 * math.pi * sigma**3
-        n_core = max(1.0, rho_max * volume / mass)
-        omega = math.sqrt(2.0 * n_core * 8.0 * p.core_strength / (sigma * sigma * mass))
-        theory["core"] = osc / omega
 
     bounds = {k: float(v * cal.get(k, 1.0)) for k, v in theory.items()}
     horizon = 1.0

@@ -1,5 +1,6 @@
-"""The scaling thermostat (paper section 6): each replica's mass-weighted mean temperature is
-scaled to its own target after every step by shifting the specific internal energies,
+"""The scaling thermostat (paper section 6), on by default: each replica's mass-weighted mean
+temperature is scaled to its own target after every step by shifting the specific internal
+energies,
 
     s_r = 1 + (dt / tau) (T_target,r / Tbar_r - 1)    (tau <= dt: s_r = T_target,r / Tbar_r)
     u_i <- u_i + (s_r - 1) k_b T_i,
@@ -8,14 +9,23 @@ so that every T_i = (u_i + a rhobar_i) / k_b is multiplied by s_r. The energy th
 sum_i m_i (s_r - 1) k_b T_i, is accumulated per replica as the thermostat work.
 """
 
-
 import functools
 
 import warp as wp
 
+from .base import Coefficient, Term
+
+TERM = Term(
+    name="thermostat",
+    summary="scaling thermostat to each replica's target temperature, its work recorded",
+    coefficients=(Coefficient("thermostat_tau"),),
+    default_on=lambda physics, M: True,
+)
+
 
 @functools.lru_cache(maxsize=None)
 def thermostat_kernels(scalar):
+    """``(scale_factors, apply)``: per-replica factors s_r (and the work), then the shift of u."""
     @wp.kernel(enable_backward=False, module="unique")
     def scale_factors(sum_mT: wp.array(dtype=wp.float64), total_mass: wp.array(dtype=wp.float64),
                       target: wp.array(dtype=wp.float64), status: wp.array(dtype=wp.int32),
