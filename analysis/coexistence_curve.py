@@ -31,7 +31,7 @@ except ImportError:  # pragma: no cover
 
 import xarray as xr  # noqa: E402
 
-from warpvdw.analysis import analyze  # noqa: E402
+from warpvdw.analysis.report import analyze  # noqa: E402
 
 
 def _parse_chunks(text: str | None):
@@ -49,7 +49,7 @@ def open_dataset(path: str, chunks=None) -> xr.Dataset:
     chunks = chunks or {}
     if os.path.isdir(path):
         if os.path.exists(os.path.join(path, "manifest.json")):
-            from warpvdw.sweep import open_sweep
+            from warpvdw.sweep.open import open_sweep
 
             return open_sweep(path)
         files = sorted(glob.glob(os.path.join(path, "*.nc")))

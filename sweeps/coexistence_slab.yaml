@@ -13,7 +13,7 @@
 # Direct coexistence: a liquid slab between two vapour layers, started at the
 # exact coexistence densities of each temperature and held there by the
 # thermostat; the densities are the bulk plateaus of the SPH density field
-# (warpvdw.coexistence), judged per replica before they count.
+# (warpvdw.scenes.coexistence), judged per replica before they count.
 #
 # Units are reduced: a = 2, b = 0.5, k_b = 1: T_c = 32/27 ~ 1.185, rho_c = 2/3.
 

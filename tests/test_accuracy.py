@@ -1,4 +1,4 @@
-"""The accuracy-cost study (`warpvdw.accuracy`): the Pareto front and the order estimate on
+"""The accuracy-cost study (`warpvdw.studies.accuracy`): the Pareto front and the order estimate on
 synthetic data, the grids, and a reduced run of the quick study through the command line
 (Warp's CPU device, a tiny grid)."""
 
@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from warpvdw import accuracy
-from warpvdw.accuracy import Setting, StudyConfig, observed_orders, pareto_front
+from warpvdw.studies import accuracy
+from warpvdw.studies.accuracy import Setting, StudyConfig, observed_orders, pareto_front
 
 
 # ----------------------------------------------------------------------------- Pareto front
@@ -222,7 +222,7 @@ def test_files_and_printout(study):
     for name in ("accuracy.csv", "accuracy.md", "pareto.png", "accuracy.json"):
         assert (out / name).stat().st_size > 0, name
     assert (out / "pareto.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert text.startswith("command: python -m warpvdw.accuracy --out ")
+    assert text.startswith("command: python -m warpvdw.studies.accuracy --out ")
     assert "device:  cpu" in text and "observed orders" in text
     cfg = tiny_config()
     with open(out / "accuracy.csv") as f:
@@ -290,7 +290,7 @@ def test_slab_rows_against_the_binodal_and_the_floor(study):
     assert liquid["reference"] == pytest.approx(coex.rho_liquid)
     assert 1.2 < liquid["value"] < 1.7  # short run, but a liquid slab
     assert liquid["error"] == pytest.approx(abs(liquid["value"] - coex.rho_liquid) / coex.rho_liquid)
-    assert "profile fit" in liquid["note"]  # warpvdw.interfaces provides the slab profile
+    assert "profile fit" in liquid["note"]  # warpvdw.scenes.measurements provides the slab profile
     # m = 1 and m = 0.5 (h = 2.5): floors 0.255 and 0.127 are above rho_g = 0.0717, so the
     # vapour is reported but not ranked
     for m in (1.0, 0.5):

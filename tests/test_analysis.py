@@ -1,4 +1,4 @@
-"""Tests of warpvdw.analysis / warpvdw.figures on synthetic sweeps with known answers."""
+"""Tests of warpvdw.analysis / warpvdw.analysis.figures on synthetic sweeps with known answers."""
 from __future__ import annotations
 
 import csv
@@ -14,7 +14,7 @@ dask = pytest.importorskip("dask")
 pytest.importorskip("warpvdw.eos")
 
 from warpvdw import analysis as A  # noqa: E402
-from warpvdw import figures as F  # noqa: E402
+from warpvdw.analysis import figures as F  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TC_EXACT = 32.0 / 27.0
@@ -72,7 +72,7 @@ def make_sweep(temperatures=(0.8, 0.9, 1.0, 1.1), Ms=(0.5, 1.0, 2.0, 4.0), n_rep
         status[iT, iM, :] = "pending"
     good = status == "ok"
     rl_ds = np.where(good, rl, np.nan)
-    from warpvdw.coexistence import VAPOUR_RESOLUTION
+    from warpvdw.scenes.coexistence import VAPOUR_RESOLUTION
 
     vapour_status = np.where(good & (rg < VAPOUR_RESOLUTION * floor), "floor_limited", status)
     vapour_good = vapour_status == "ok"

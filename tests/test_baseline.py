@@ -6,8 +6,8 @@ import pytest
 
 from conftest import random_configuration
 from warpvdw import Batch, Effects, Physics
-from warpvdw.baseline import NumpyReplica
-from warpvdw.bench import EFFECT_SETS
+from warpvdw.studies.baseline import NumpyReplica
+from warpvdw.studies.bench import EFFECT_SETS
 
 
 @pytest.mark.parametrize("effect_set", list(EFFECT_SETS))

@@ -88,7 +88,7 @@ def _generated_cpp(kernel) -> str:
 def test_off_terms_are_absent_from_generated_code():
     """A switched-off term leaves no trace in the generated kernel code (not multiplied by 0)."""
     import warp as wp
-    from warpvdw.physics import make_rate_kernels
+    from warpvdw.engine.passes import make_rate_kernels
 
     full = Effects(capillary=True, viscosity=True, artificial_viscosity=True, conduction=True,
                    anti_clumping=True)

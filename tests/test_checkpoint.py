@@ -7,7 +7,7 @@ import pytest
 
 from conftest import lattice_configuration
 from warpvdw import Batch, Physics
-from warpvdw.checkpoint import load_checkpoint, read_metadata, save_checkpoint
+from warpvdw.engine.checkpoint import load_checkpoint, read_metadata, save_checkpoint
 
 BOX = np.array([20.0, 12.0])
 PHYSICS = Physics(h=2.5, H=5.0, eta=0.1, conductivity=2.0)

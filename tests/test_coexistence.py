@@ -1,4 +1,4 @@
-"""warpvdw.coexistence: the field-based bulk densities and the verdicts, on configurations
+"""warpvdw.scenes.coexistence: the field-based bulk densities and the verdicts, on configurations
 and time series with known answers, and on small real runs."""
 
 import math
@@ -6,15 +6,16 @@ import math
 import numpy as np
 import pytest
 
-from warpvdw.coexistence import (BULK_DEPTH, PLATEAU_DEPTH, VAPOUR_RESOLUTION, count_domains,
-                                 judge, judge_phase, judge_samples, otsu_threshold,
-                                 phase_threshold, sample_phases, signed_distance)
+from warpvdw.scenes.coexistence import (BULK_DEPTH, PLATEAU_DEPTH, VAPOUR_RESOLUTION, count_domains,
+                                        judge, judge_phase, judge_samples, otsu_threshold,
+                                        phase_threshold, sample_phases, signed_distance)
 from warpvdw.eos import VanDerWaals, coexistence
-from warpvdw.interfaces import grid_density
-from warpvdw.kernels import lucy_second_moment
-from warpvdw.params import Physics
-from warpvdw.scenes import (SceneParameters, bulk_geometry_problems, bulk_thickness,
-                            expected_interface_width, resolve_geometry)
+from warpvdw.scenes.measurements import grid_density
+from warpvdw.engine.kernels import lucy_second_moment
+from warpvdw.engine.physics import Physics
+from warpvdw.scenes.parameters import SceneParameters
+from warpvdw.scenes.geometry import (bulk_geometry_problems, bulk_thickness,
+                                     expected_interface_width, resolve_geometry)
 
 
 # ----------------------------------------------------------------------------- geometry helpers
@@ -87,7 +88,7 @@ def test_bulk_densities_are_unbiased_even_below_the_density_floor(rho_v, mass):
         far = np.abs(x[:, 0] - 50.0) > 30.0
         tree = cKDTree(np.mod(x, box), boxsize=box)
         d, _ = tree.query(np.mod(x[far], box), k=min(50, len(x)), distance_upper_bound=h)
-        from warpvdw.interfaces import lucy_w
+        from warpvdw.scenes.measurements import lucy_w
         particle_vapour.append(np.mean(np.sum(mass * lucy_w(np.where(np.isfinite(d), d, h), h), 1)))
     rows = np.array(rows)
     mean, se = rows.mean(0), rows.std(0, ddof=1) / math.sqrt(len(rows))
@@ -174,7 +175,7 @@ def test_square_gradient_width_scales_as_mean_field_theory():
 def test_lucy_second_moment_against_quadrature():
     from scipy.integrate import quad
 
-    from warpvdw.interfaces import lucy_w
+    from warpvdw.scenes.measurements import lucy_w
 
     m2 = quad(lambda r: r * r * lucy_w(r, 1.0, 2) * 2 * math.pi * r, 0, 1)[0]
     m3 = quad(lambda r: r * r * lucy_w(r, 1.0, 3) * 4 * math.pi * r * r, 0, 1)[0]
@@ -211,7 +212,7 @@ def test_cold_slab_keeps_its_liquid_when_the_vapour_condenses():
     """The issue's cold slab (m = 1): the vapour condenses onto the liquid (one histogram
     peak), the liquid plateau stays: the liquid is a result near the binodal, the vapour is
     not, and the profile fit agrees with the bulk density (the same field, another route)."""
-    from warpvdw.runner import run_scene
+    from warpvdw.scenes.runner import run_scene
 
     params = SceneParameters(temperature=0.6, aspect_ratio=4.0, eta=0.5, vapour_floor_factor=0.0,
                              equilibration_steps=1000, steps=1600, sample_every=40, dt="auto",
@@ -244,7 +245,7 @@ def test_issue_quench_gives_no_ok_liquid_off_the_binodal_and_no_critical_point(t
     of its replicas is ok with a liquid more than 5 % off the binodal, and the critical-point
     fit refuses with a reason."""
     from warpvdw import analysis as A
-    from warpvdw.runner import run_scene
+    from warpvdw.scenes.runner import run_scene
 
     params = SceneParameters(n_particles=300, steps=3000, sample_every=50)
     ds = run_scene("quench", params, temperatures=[0.8, 0.85], n_replicas=2, device="cpu")

@@ -6,10 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from warpvdw.config import (ConfigError, SweepWarning, load_sweep, parse_sweep,
-                            validate_scene_parameters)
-from warpvdw.coexistence import window_size
-from warpvdw.scenes import SceneParameters, bulk_geometry_problems, resolve_geometry
+from warpvdw.problems import ConfigError
+from warpvdw.sweep.plan import describe_sweep
+from warpvdw.sweep.config import SweepWarning, load_sweep, parse_sweep, validate_scene_parameters
+from warpvdw.scenes.coexistence import window_size
+from warpvdw.scenes.parameters import SceneParameters
+from warpvdw.scenes.geometry import bulk_geometry_problems, resolve_geometry
 from warpvdw.timeseries import MIN_WINDOW_SAMPLES
 from conftest import TINY_SWEEP
 
@@ -40,7 +42,7 @@ def test_good_file():
     assert (p.n_particles, p.steps, p.sample_every, p.equilibration_steps) == (64, 20, 10, 10)
     assert p.eta == SceneParameters.eta  # default kept
     assert cfg.device == "cpu" and cfg.batch_size == 4
-    assert cfg.describe() == ("quench, 2 temperatures x 2 M x 3 replicas = 12 points in 4 batches "
+    assert describe_sweep(cfg) == ("quench, 2 temperatures x 2 M x 3 replicas = 12 points in 4 batches "
                               "(<= 4 replicas a batch)")
     # the hash is of the content, not the text: comments do not matter, steps do
     assert parse(GOOD + "# a comment\n").sweep_hash == cfg.sweep_hash

@@ -1,10 +1,10 @@
-"""warpvdw.critical: the critical point from trusted coexistence points, or a refusal."""
+"""warpvdw.analysis.critical: the critical point from trusted coexistence points, or a refusal."""
 
 import numpy as np
 import pytest
 import xarray as xr
 
-from warpvdw.critical import estimate_critical_point
+from warpvdw.analysis.critical import estimate_critical_point
 from warpvdw.eos import VanDerWaals
 
 FLUID = VanDerWaals()

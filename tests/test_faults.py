@@ -2,21 +2,20 @@
 bad input, and every fault path resumes or says what failed (warpvdw.cli, warpvdw.sweep)."""
 
 import errno
-import json
 import os
 import random
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 import xarray as xr
 
 import warpvdw.io
+import warpvdw.sweep.run
 from warpvdw import sweep as sw
+from warpvdw.sweep.directory import _locked
 from warpvdw.cli import main
 from conftest import TINY_SWEEP
 
@@ -100,7 +99,7 @@ def test_ctrl_c_says_how_to_resume(tmp_path, capsys, monkeypatch):
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(sw, "run_sweep", interrupted)
+    monkeypatch.setattr(warpvdw.sweep.run, "run_sweep", interrupted)
     code, _, err = run_cli(["run", str(p), "--out", str(tmp_path / "out")], capsys)
     assert code == 130 and "run the same command again to resume" in err
 
@@ -111,7 +110,7 @@ def test_status_while_a_run_holds_the_directory(tmp_path):
     p.write_text(TINY_SWEEP)
     out = tmp_path / "out"
     sw.run_sweep(p, out, progress=False)
-    with sw._locked(out):
+    with _locked(out):
         text, _ = sw.sweep_status(out)
     assert "running: a `warpvdw run` holds this directory (host " in text and "pid" in text
     assert "rerun" not in text
@@ -136,7 +135,7 @@ def test_lost_manifest_is_rebuilt_from_the_sweep_file_and_the_batches(tmp_path):
 
 
 def test_summary_says_batches_resumed_from_checkpoints(tmp_path, monkeypatch):
-    from warpvdw import runner
+    from warpvdw.scenes import runner
 
     p = tmp_path / "tiny.yaml"
     p.write_text(TINY_SWEEP.replace("batch_size: 4", "batch_size: 12\ncheckpoint_every: 1"))

@@ -9,7 +9,7 @@ from warpvdw import Batch, Effects, Physics
 BOX = np.array([16.0, 16.0])
 ALL_DISSIPATION = Physics(h=2.5, H=5.0, eta=0.3, eta_v=0.1, conductivity=0.2, alpha=0.5, beta=0.5,
                           core_strength=0.3, core_radius=1.0)
-# Two code paths (warpvdw.physics): with capillary (M > 0) or viscosity the long-range stress is
+# Two code paths (warpvdw.engine.passes): with capillary (M > 0) or viscosity the long-range stress is
 # a tensor and the force pass sums the cohesive force; without them it is isotropic and the
 # density pass sums it. The conservation tests run both.
 STRESS_PATHS = {"tensor": (ALL_DISSIPATION, 1.0),

@@ -1,4 +1,4 @@
-"""Scene measurements (`warpvdw.interfaces`): estimators on synthetic data with known answers,
+"""Scene measurements (`warpvdw.scenes.measurements`): estimators on synthetic data with known answers,
 the pair forces against the Warp kernels, and tiny real runs through `run_scene`."""
 
 import math
@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from warpvdw import Batch, Physics
-from warpvdw.interfaces import (DropletObserver, QuenchObserver, _batch_arrays, density_profile,
-                                disc_radius, domain_size, field_pressure, fit_slab_profile,
-                                grid_density, observers_for, pair_forces, particle_virial,
-                                periodic_centre, projected_kernel, slab_profile_model,
-                                surface_tension_from_profile, surface_tension_from_tensor)
-from warpvdw.runner import run_scene
-from warpvdw.scenes import SceneParameters
+from warpvdw.scenes.measurements import (DropletObserver, QuenchObserver, _batch_arrays,
+                                         density_profile, disc_radius, domain_size, field_pressure,
+                                         fit_slab_profile, grid_density, observers_for, pair_forces,
+                                         particle_virial, periodic_centre, projected_kernel,
+                                         slab_profile_model, surface_tension_from_profile,
+                                         surface_tension_from_tensor)
+from warpvdw.scenes.runner import run_scene
+from warpvdw.scenes.parameters import SceneParameters
 
 
 # ----------------------------------------------------------------------------- profile fit
@@ -254,7 +255,7 @@ def test_validation_quick_slab_case(tmp_path):
     """The validation driver end to end on its smallest case (the quick slab)."""
     import json
 
-    from warpvdw.validation import cases, mean_se, run_validation, two_phase_particles
+    from warpvdw.studies.validation import cases, mean_se, run_validation, two_phase_particles
 
     assert mean_se([1.0, 3.0]) == {"mean": 2.0, "se": 1.0, "n": 2}
     assert math.isnan(mean_se([np.nan])["mean"])

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from warpvdw.neighbours import NeighbourGrid, find_pairs
+from warpvdw.engine.neighbours import NeighbourGrid, find_pairs
 
 
 def brute_force_pairs(x, box, radius):

@@ -3,8 +3,8 @@
 import numpy as np
 
 from warpvdw.eos import coexistence
-from warpvdw.runner import run_scene
-from warpvdw.scenes import SceneParameters
+from warpvdw.scenes.runner import run_scene
+from warpvdw.scenes.parameters import SceneParameters
 
 
 def test_small_quench_develops_two_peaks():

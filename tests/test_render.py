@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from warpvdw.render import (FrameRecorder, histogram_on_phase_diagram, make_animation,
-                            pixel_centres, pixel_grid, render_batch_density,
-                            render_density_field, render_scene_outputs)
+from warpvdw.scenes.render import (FrameRecorder, histogram_on_phase_diagram, make_animation,
+                                   pixel_centres, pixel_grid, render_batch_density,
+                                   render_density_field, render_scene_outputs)
 
 H = 2.5
 
@@ -155,8 +155,8 @@ def test_histogram_on_phase_diagram_writes_png(tmp_path):
 
 
 def test_frame_recorder_in_a_quench_run(tmp_path):
-    from warpvdw.runner import run_scene
-    from warpvdw.scenes import SceneParameters
+    from warpvdw.scenes.runner import run_scene
+    from warpvdw.scenes.parameters import SceneParameters
 
     params = SceneParameters(n_particles=100, mean_density=0.6, aspect_ratio=1.0, steps=20,
                              sample_every=10, equilibration_steps=0)
@@ -186,8 +186,8 @@ def test_frame_recorder_in_a_quench_run(tmp_path):
 
 
 def test_frame_recorder_every_and_animation(tmp_path):
-    from warpvdw.runner import run_scene
-    from warpvdw.scenes import SceneParameters
+    from warpvdw.scenes.runner import run_scene
+    from warpvdw.scenes.parameters import SceneParameters
 
     params = SceneParameters(n_particles=100, mean_density=0.6, aspect_ratio=1.0, steps=20,
                              sample_every=5, equilibration_steps=0)

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from warpvdw import runner
-from warpvdw.runner import run_scene
-from warpvdw.scenes import SceneParameters
+from warpvdw.scenes import runner
+from warpvdw.scenes.runner import run_scene
+from warpvdw.scenes.parameters import SceneParameters
 
 PARAMS = SceneParameters(n_particles=150, aspect_ratio=1.2, equilibration_steps=5, steps=60,
                          sample_every=10)
@@ -120,7 +120,8 @@ checkpoint_every: 2
 
 
 def test_sweep_batch_resumes_from_its_checkpoint(tmp_path, monkeypatch):
-    from warpvdw.sweep import open_sweep, run_sweep
+    from warpvdw.sweep.open import open_sweep
+    from warpvdw.sweep.run import run_sweep
 
     path = tmp_path / "s.yaml"
     path.write_text(SWEEP)

@@ -15,11 +15,12 @@ import pytest
 from conftest import lattice_configuration
 from warpvdw import Batch, Effects, Physics
 from warpvdw.eos import coexistence, spinodal
-from warpvdw.neighbours import find_pairs
-from warpvdw.runner import run_scene
-from warpvdw.scenes import SceneParameters, initial_condition
-from warpvdw.timestep import (SAFETY, TimeStep, apply_time_step, check_time_step,
-                              stable_time_step, time_step_for_batch)
+from warpvdw.engine.neighbours import find_pairs
+from warpvdw.scenes.runner import run_scene
+from warpvdw.scenes.parameters import SceneParameters
+from warpvdw.scenes.initial import initial_condition
+from warpvdw.engine.timestep import (SAFETY, TimeStep, apply_time_step, check_time_step,
+                                     stable_time_step, time_step_for_batch)
 
 B = 0.5  # excluded volume b of the default fluid
 
@@ -365,8 +366,8 @@ def test_a_frozen_replica_is_retried_alone_at_half_the_step():
     temperature); with one retry each frozen replica runs again alone at half that step (the
     auto step), survives, and the dataset records the step and the retry; without it the
     replica stays unstable with NaN numbers."""
-    from warpvdw.runner import run_scene
-    from warpvdw.timestep import time_step_for_scene
+    from warpvdw.scenes.runner import run_scene
+    from warpvdw.scenes.time_step import time_step_for_scene
 
     base = SceneParameters(n_particles=200, initial_temperature=1.5, temperature=0.8, seed=1,
                            equilibration_steps=100, steps=400, sample_every=25)

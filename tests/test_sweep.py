@@ -20,10 +20,11 @@ import pytest
 import xarray as xr
 import yaml
 
-import warpvdw.runner
+import warpvdw.scenes.runner
 from warpvdw import sweep as sw
 from warpvdw.cli import main
-from warpvdw.config import ConfigError, parse_sweep
+from warpvdw.problems import ConfigError
+from warpvdw.sweep.config import parse_sweep
 from conftest import TINY_SWEEP
 
 REPO = Path(__file__).resolve().parents[1]
@@ -59,14 +60,14 @@ def reference(tmp_path_factory):
 def counting(monkeypatch):
     """Wraps run_scene; records the temperatures / Ms / seeds of every batch it runs."""
     calls = []
-    real = warpvdw.runner.run_scene
+    real = warpvdw.scenes.runner.run_scene
 
     def fake(scene, params, temperatures=None, gradient_coefficients=None, **kw):
         calls.append((tuple(temperatures), tuple(gradient_coefficients), params.seed))
         return real(scene, params, temperatures=temperatures,
                     gradient_coefficients=gradient_coefficients, **kw)
 
-    monkeypatch.setattr(warpvdw.runner, "run_scene", fake)
+    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", fake)
     return calls
 
 
@@ -172,7 +173,7 @@ def test_open_sweep_full_grid(reference):
 def test_resume_after_interrupt(reference, tmp_path, counting, monkeypatch):
     path, ref_out, _ = reference
     out = tmp_path / "out"
-    real = warpvdw.runner.run_scene
+    real = warpvdw.scenes.runner.run_scene
     inner = []
 
     def dies_on_third(*a, **kw):  # a kill (Ctrl-C) while the third batch runs
@@ -181,10 +182,10 @@ def test_resume_after_interrupt(reference, tmp_path, counting, monkeypatch):
             raise KeyboardInterrupt
         return real(*a, **kw)
 
-    monkeypatch.setattr(warpvdw.runner, "run_scene", dies_on_third)
+    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", dies_on_third)
     with pytest.raises(KeyboardInterrupt):
         sw.run_sweep(path, out, progress=False)
-    monkeypatch.setattr(warpvdw.runner, "run_scene", real)
+    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", real)
     manifest = json.loads((out / "manifest.json").read_text())
     ids = [b["id"] for b in manifest["batches"]]
     done = [i for i in ids if sw.is_complete(sw.batch_path(out, i), i)]
@@ -274,7 +275,7 @@ def test_kill_during_write_leaves_no_finished_looking_file(reference, tmp_path):
 def test_failing_batch_others_finish(tmp_path, monkeypatch, capsys):
     path = write(tmp_path / "tiny.yaml", TINY)
     out = tmp_path / "out"
-    real = warpvdw.runner.run_scene
+    real = warpvdw.scenes.runner.run_scene
 
     def broken(scene, params, temperatures=None, gradient_coefficients=None, **kw):
         if 0.9 in temperatures and 1.0 in gradient_coefficients:
@@ -282,7 +283,7 @@ def test_failing_batch_others_finish(tmp_path, monkeypatch, capsys):
         return real(scene, params, temperatures=temperatures,
                     gradient_coefficients=gradient_coefficients, **kw)
 
-    monkeypatch.setattr(warpvdw.runner, "run_scene", broken)
+    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", broken)
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 1
     report = capsys.readouterr().out
     assert "3 run now" in report and "1 failed" in report and "simulated device failure" in report
@@ -305,7 +306,7 @@ def test_failing_batch_others_finish(tmp_path, monkeypatch, capsys):
     assert all(r.startswith("batch failed: RuntimeError") for r in blk.failure_reason.values)
     assert (ds.status.values != "pending").sum() == 9
 
-    monkeypatch.setattr(warpvdw.runner, "run_scene", real)  # fixed: the rerun retries it only
+    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", real)  # fixed: the rerun retries it only
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
     assert "1 run now, 3 already done, 0 failed" in capsys.readouterr().out
     assert not list((out / "failures").glob("*.json"))
@@ -315,7 +316,7 @@ def test_failing_batch_others_finish(tmp_path, monkeypatch, capsys):
 def test_unstable_replicas_in_summary(tmp_path, monkeypatch):
     path = write(tmp_path / "one.yaml", TINY.replace("[0.7, 0.9]", "[0.8]").replace("[0.0, 1.0]", "[1.0]")
                  .replace("replicas: 3", "replicas: 2"))
-    real = warpvdw.runner.run_scene
+    real = warpvdw.scenes.runner.run_scene
 
     def one_unstable(*a, **kw):
         ds = real(*a, **kw)
@@ -324,7 +325,7 @@ def test_unstable_replicas_in_summary(tmp_path, monkeypatch):
         ds["failure_reason"][0, 0, 1] = "rho b >= 1"
         return ds
 
-    monkeypatch.setattr(warpvdw.runner, "run_scene", one_unstable)
+    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", one_unstable)
     summary = sw.run_sweep(path, tmp_path / "out", progress=False)
     assert not summary.ok and not summary.failed
     assert summary.unstable == [{"temperature": 0.8, "M": 1.0, "replica": 1, "failure_step": 7,

@@ -9,14 +9,14 @@ _wp.config.log_level = max(_wp.config.log_level, getattr(_wp, "LOG_WARNING", _wp
 
 __version__ = "0.1.0"
 
-from .params import Effects, Physics  # noqa: E402
-from .simulation import Batch  # noqa: E402
+from warpvdw.engine.batch import Batch  # noqa: E402
+from warpvdw.engine.physics import Effects, Physics  # noqa: E402
 
 __all__ = ["Batch", "Effects", "Physics", "__version__", "open_sweep", "run_scene"]
 
 # the sweep and run entry points are imported when first used (they pull in xarray, dask,
 # pydantic): `import warpvdw` alone is enough for `warpvdw.open_sweep(...)`
-_LAZY = {"open_sweep": "warpvdw.sweep", "run_scene": "warpvdw.runner"}
+_LAZY = {"open_sweep": "warpvdw.sweep", "run_scene": "warpvdw.scenes.runner"}
 
 
 def __getattr__(name):

@@ -6,14 +6,13 @@
     warpvdw run SWEEP.yaml --out DIR [--device D] [--scheduler ADDRESS | --workers N]
     warpvdw status DIR
     warpvdw analyze DIR --out REPORT_DIR
-    warpvdw bench [benchmark options]      (python -m warpvdw.bench --help)
+    warpvdw bench [benchmark options]      (python -m warpvdw.studies.bench --help)
     warpvdw accuracy --out DIR [--quick]   (the accuracy-cost study)
     warpvdw verify --out DIR [--quick]     (physics validation against the exact theory)
 """
 
 import argparse
 import dataclasses
-import json
 import sys
 import warnings
 from pathlib import Path
@@ -41,14 +40,14 @@ def _parse_set(pairs: list[str]) -> dict:
 
 def scene_parameters(overrides: dict):
     """`SceneParameters` from ``--set`` overrides, with errors that name the key."""
-    from .scenes import SceneParameters
+    from warpvdw.scenes.parameters import SceneParameters
 
     known = {f.name: f for f in dataclasses.fields(SceneParameters)}
     unknown = sorted(set(overrides) - set(known))
     if unknown:
         raise ValueError(f"unknown scene parameter(s) {unknown}; known: {sorted(known)}")
     try:
-        from .config import validate_scene_parameters
+        from warpvdw.sweep.config import validate_scene_parameters
     except ImportError:  # pragma: no cover - config module not built
         validate_scene_parameters = None
     if validate_scene_parameters is not None:
@@ -59,7 +58,7 @@ def scene_parameters(overrides: dict):
 def cmd_theory(args) -> int:
     import math
 
-    from .eos import VanDerWaals, theory_report
+    from warpvdw.eos import VanDerWaals, theory_report
 
     for name in ("a", "b", "kb"):
         v = getattr(args, name)
@@ -75,8 +74,8 @@ def cmd_theory(args) -> int:
 
 
 def cmd_scene(args) -> int:
-    from .runner import run_scene
-    from .scenes import SCENES
+    from warpvdw.scenes.parameters import SCENES
+    from warpvdw.scenes.runner import run_scene
 
     if args.name not in SCENES:
         print(f"error: scene: got {args.name!r}; allowed: {', '.join(SCENES)}", file=sys.stderr)
@@ -89,7 +88,7 @@ def cmd_scene(args) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from .scenes import bulk_geometry_problems
+    from warpvdw.scenes.geometry import bulk_geometry_problems
 
     try:
         geometry = bulk_geometry_problems(args.name, params, [params.temperature], [params.M])
@@ -98,24 +97,24 @@ def cmd_scene(args) -> int:
     if geometry:
         print(f"error: scene parameters: {geometry[0]}", file=sys.stderr)
         return 2
-    from .io import prepare_output_dir
+    from warpvdw.io import prepare_output_dir
 
     out = prepare_output_dir(args.out)
     observers = []
     if args.render:
-        from .render import FrameRecorder
+        from warpvdw.scenes.render import FrameRecorder
 
         observers.append(FrameRecorder(out / "frames", params))
     ds = run_scene(args.name, params, n_replicas=args.replicas, device=args.device,
                    progress=not args.quiet, observers=observers)
     path = out / f"{args.name}.nc"
-    from .io import write_dataset_atomic
+    from warpvdw.io import write_dataset_atomic
 
     write_dataset_atomic(ds, path)
     print(f"wrote {path}")
     _print_summary(ds)
     if args.render:
-        from .render import render_scene_outputs
+        from warpvdw.scenes.render import render_scene_outputs
 
         for p in render_scene_outputs(ds, out, observers[0]):
             print(f"wrote {p}")
@@ -146,21 +145,21 @@ def _print_summary(ds) -> None:
 
 
 def cmd_validate(args) -> int:
-    from .config import load_sweep
-
-    from .config import ConfigError
-    from .sweep import run_problems
+    from warpvdw.problems import ConfigError
+    from warpvdw.sweep.config import load_sweep
+    from warpvdw.sweep.plan import describe_sweep
+    from warpvdw.sweep.run import run_problems
 
     cfg = load_sweep(args.sweep)
     problems = run_problems(cfg)
     if problems:
         raise ConfigError(problems, args.sweep)
-    print(f"{args.sweep}: ok ({cfg.describe()})")
+    print(f"{args.sweep}: ok ({describe_sweep(cfg)})")
     return 0
 
 
 def cmd_run(args) -> int:
-    from .sweep import run_sweep
+    from warpvdw.sweep.run import run_sweep
 
     summary = run_sweep(args.sweep, args.out, device=args.device, scheduler=args.scheduler,
                         workers=args.workers, progress=not args.quiet)
@@ -169,7 +168,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_status(args) -> int:
-    from .sweep import sweep_status
+    from warpvdw.sweep.directory import sweep_status
 
     text, complete = sweep_status(args.dir)
     print(text)
@@ -177,9 +176,9 @@ def cmd_status(args) -> int:
 
 
 def cmd_analyze(args) -> int:
-    from .analysis import analyze
-    from .io import prepare_output_dir
-    from .sweep import open_sweep
+    from warpvdw.analysis.report import analyze
+    from warpvdw.io import prepare_output_dir
+    from warpvdw.sweep.open import open_sweep
 
     try:
         ds = open_sweep(args.dir)
@@ -194,7 +193,7 @@ def cmd_analyze(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from warpvdw import __version__
 
     parser = argparse.ArgumentParser(prog="warpvdw", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -250,7 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-FORWARDED = {"bench": "warpvdw.bench", "accuracy": "warpvdw.accuracy", "verify": "warpvdw.validation"}
+FORWARDED = {"bench": "warpvdw.studies.bench", "accuracy": "warpvdw.studies.accuracy", "verify": "warpvdw.studies.validation"}
 
 
 def main(argv=None) -> int:
@@ -264,14 +263,14 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "device", None) is not None:
-        from .device import resolve_device
+        from warpvdw.engine.device import resolve_device
 
         try:
             resolve_device(args.device)
         except ValueError as exc:
             parser.error(str(exc))
-    from .config import ConfigError
-    from .io import OutputError
+    from warpvdw.io import OutputError
+    from warpvdw.problems import ConfigError
 
     try:
         return args.func(args)

@@ -4,7 +4,7 @@ Coordinates: ``temperature``, ``M``, ``replica``, ``density_bin`` (centres, CF b
 ``density_bin_bounds``) and ``time``. Per-replica variables over (temperature, M, replica):
 ``rho_liquid`` (NaN unless ``status`` is "ok"), ``rho_gas`` (NaN unless ``vapour_status`` is
 "ok", i.e. ``vapour_resolved`` is 1), their errors ``rho_liquid_err`` / ``rho_gas_err``,
-``status`` and ``vapour_status`` (the verdicts of `warpvdw.coexistence`), ``status_reason``,
+``status`` and ``vapour_status`` (the verdicts of `warpvdw.scenes.coexistence`), ``status_reason``,
 ``failure_step``, ``failure_reason``, ``seed``; the particle-histogram peaks
 ``rho_liquid_peak`` / ``rho_gas_peak`` (diagnostics); histograms over (..., density_bin); time
 series over (..., time).
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .coexistence import STATUS_VALUES, VAPOUR_STATUS_VALUES
+from warpvdw.scenes.coexistence import STATUS_VALUES, VAPOUR_STATUS_VALUES
 
 UNITS = "reduced (a = 2, b = 0.5, k_b = 1, m = 1)"
 
@@ -48,15 +48,15 @@ ATTRS = {
     "rho_gas_series": dict(long_name="bulk vapour density of the SPH field at each sample (NaN "
                            "where that sample has no vapour plateau)", units="mass / volume"),
     "phase_samples": dict(long_name="per-sample measurements of the SPH field the verdicts are "
-                          "taken from (warpvdw.coexistence.SAMPLE_QUANTITIES; re-judge a window "
-                          "with warpvdw.coexistence.judge_samples); densities and tilts in mass "
+                          "taken from (warpvdw.scenes.coexistence.SAMPLE_QUANTITIES; re-judge a window "
+                          "with warpvdw.scenes.coexistence.judge_samples); densities and tilts in mass "
                           "/ volume, the width in length, flags and counts dimensionless"),
     "rho_liquid_peak": dict(long_name="liquid peak of the particle-density histogram "
                             "(diagnostic; not the coexistence estimate)", units="mass / volume"),
     "rho_gas_peak": dict(long_name="vapour peak of the particle-density histogram (diagnostic: "
                          "cannot fall below the density floor m W(0, h))", units="mass / volume"),
     "status": dict(long_name="replica verdict (separation, liquid plateau, equilibration; "
-                   "see warpvdw.coexistence)", flag_meanings=" ".join(STATUS_VALUES)),
+                   "see warpvdw.scenes.coexistence)", flag_meanings=" ".join(STATUS_VALUES)),
     "vapour_status": dict(long_name="verdict on the vapour phase (floor_limited: below "
                           "VAPOUR_RESOLUTION x density_floor)",
                           flag_meanings=" ".join(VAPOUR_STATUS_VALUES)),
@@ -173,8 +173,8 @@ def provenance(device: str, config: dict, started: _dt.datetime) -> dict:
     """Global attributes: package and Warp versions, git commit, config hash, device, times."""
     import warp as wp
 
-    from . import __version__
-    from .device import device_description
+    from warpvdw import __version__
+    from warpvdw.engine.device import device_description
 
     return {
         "warpvdw_version": __version__,

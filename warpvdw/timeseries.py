@@ -1,6 +1,6 @@
 """Statistics of a correlated time series: autocorrelation time, the error of a time mean, drift.
 
-The coexistence verdicts (`warpvdw.coexistence`) ask two questions of the estimator's time
+The coexistence verdicts (`warpvdw.scenes.coexistence`) ask two questions of the estimator's time
 series over the averaging window: is it stationary (no drift beyond its error), and what is
 the error of its mean. Both need the integrated autocorrelation time
 

@@ -7,7 +7,7 @@
 Each RUN_DIR is a finished sweep directory (`warpvdw run`) and WALL_SECONDS the wall time of
 its whole run (every sample, measurement and file included). For every run and two run
 lengths, the full run and the same run stopped after half its production (its verdicts
-re-taken with `warpvdw.coexistence.judge_samples` on the second half of its own samples), it
+re-taken with `warpvdw.scenes.coexistence.judge_samples` on the second half of its own samples), it
 writes per temperature and M: the liquid and vapour densities of the trusted replicas, their
 relative errors against the exact binodal, the verdict counts, and the GPU seconds per state
 point (the run's wall time over its (T, M) points, scaled by the steps of the shorter run).
@@ -31,9 +31,9 @@ try:  # allow running from a checkout without installing the package
 except ImportError:  # pragma: no cover
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from warpvdw.coexistence import judge_samples  # noqa: E402
+from warpvdw.scenes.coexistence import judge_samples  # noqa: E402
 from warpvdw.eos import VanDerWaals  # noqa: E402
-from warpvdw.sweep import open_sweep  # noqa: E402
+from warpvdw.sweep.open import open_sweep  # noqa: E402
 
 
 def run_parameters(run_dir: Path) -> dict:

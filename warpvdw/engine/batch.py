@@ -1,0 +1,415 @@
+"""`Batch`: many independent replicas of a periodic smooth-particle van der Waals fluid,
+advanced together by one set of Warp kernel launches.
+
+State is structure-of-arrays over all R x N particles (replica r owns indices [rN, (r+1)N)),
+with a per-particle replica index and per-replica target temperature, gradient coefficient M,
+status, failure step and thermostat work. Geometry (box, N, h, H) is shared within a batch.
+
+Typical use::
+
+    batch = Batch(positions, velocities, internal_energy, box=(40, 10),
+                  target_temperature=[0.8, 0.9], gradient_coefficient=[1.0, 1.0],
+                  physics=Physics(h=2.5, H=5.0), dt=0.05, device="cpu")
+    rates = batch.evaluate_rates()       # dict of NumPy arrays, (R, N, ...)
+    batch.step(100)
+    state = batch.state()                # positions, velocities, internal_energy, ...
+"""
+
+
+import functools
+
+import numpy as np
+import warp as wp
+
+from warpvdw.engine.device import resolve_device
+from warpvdw.engine.health import health_kernel
+from warpvdw.engine.integrators import INTEGRATORS, make_integrator
+from warpvdw.engine.neighbours import NeighbourGrid
+from warpvdw.engine.passes import STATUS_REASONS, make_rate_kernels
+from warpvdw.engine.physics import Effects, Physics
+from warpvdw.engine.reductions import ReplicaSum
+from warpvdw.engine.terms.thermostat import thermostat_kernels
+
+PRECISIONS = {"float32": wp.float32, "float64": wp.float64}
+_INT_MAX = np.iinfo(np.int32).max
+
+
+def _as_replica_array(name: str, value, n_replicas: int, lower: float | None, strict: bool) -> np.ndarray:
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (n_replicas,)).copy()
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: got {arr.tolist()}; allowed: finite numbers")
+    if lower is not None:
+        bad = arr <= lower if strict else arr < lower
+        if np.any(bad):
+            op = ">" if strict else ">="
+            raise ValueError(f"{name}: got {arr[bad].tolist()}; allowed: {op} {lower}")
+    return arr
+
+
+class Batch:
+    """R replicas of N particles each in a shared periodic box.
+
+    Args:
+        positions: (R, N, d) particle positions (wrapped into [0, L) here).
+        velocities: (R, N, d); default zero.
+        internal_energy: (R, N) specific internal energy u. Give either this or ``temperature``.
+        temperature: (R,) or (R, N) initial temperature: u_i = k_b T_i - a rhobar_i is set from
+            the densities of the initial configuration.
+        masses: (R, N) particle masses; default 1.
+        box: (d,) box lengths.
+        target_temperature: (R,) thermostat target (> 0).
+        gradient_coefficient: (R,) M of the capillary tensor (>= 0).
+        physics: shared coefficients (`Physics`).
+        effects: compiled effect set; default `Effects.from_physics` (a term is on when its
+            coefficient is nonzero; thermostat on).
+        integrator: ``"verlet"`` or ``"rk4"``.
+        dt: time step.
+        device: ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or None for the default.
+        precision: ``"float32"`` or ``"float64"``.
+        neighbour_mode: ``"groups"``, ``"zplanes"`` (2D only) or ``"auto"`` (zplanes in 2D,
+            measured 1.4-1.8x faster on an H100 (BENCHMARKS.md); groups in 3D).
+        graph_capture: record one step as a CUDA graph and replay it (fewer launches; default:
+            on for CUDA devices, off on the CPU). The trajectory is the same either way.
+    """
+
+    def __init__(self, positions, velocities=None, internal_energy=None, *, temperature=None,
+                 masses=None, box, target_temperature=1.0, gradient_coefficient=0.0,
+                 physics: Physics | None = None, effects: Effects | None = None,
+                 integrator: str = "verlet", dt: float = 0.01, device: str | None = None,
+                 precision: str = "float32", neighbour_mode: str = "auto",
+                 graph_capture: bool | None = None):
+        self.physics = physics = physics or Physics()
+        pos = np.asarray(positions, dtype=float)
+        if pos.ndim != 3 or pos.shape[2] != physics.dim:
+            raise ValueError(f"positions: expected shape (R, N, {physics.dim}), got {pos.shape}")
+        R, N, d = pos.shape
+        if R < 1 or N < 1:
+            raise ValueError(f"positions: need at least one replica and one particle, got {pos.shape}")
+        self.n_replicas, self.n_per_replica, self.dim = R, N, d
+        self.n_total = R * N
+        self.box = np.asarray(box, dtype=float).reshape(-1)
+        if self.box.shape != (d,) or not np.all(self.box > 0):
+            raise ValueError(f"box: expected {d} lengths > 0, got {np.asarray(box).tolist()}")
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision: got {precision!r}; allowed: {list(PRECISIONS)}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator: got {integrator!r}; allowed: {INTEGRATORS}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt: got {dt!r}; allowed: a finite number > 0")
+        if (internal_energy is None) == (temperature is None):
+            raise ValueError("give exactly one of internal_energy or temperature")
+        self.target_temperature = _as_replica_array("target_temperature", target_temperature, R, 0.0, True)
+        self.gradient_coefficient = _as_replica_array("gradient_coefficient", gradient_coefficient, R, 0.0, False)
+        self.effects = effects or Effects.from_physics(physics, self.gradient_coefficient)
+        if self.effects.adaptive_h != physics.adaptive_h:
+            self.physics = physics = physics.replace(adaptive_h=self.effects.adaptive_h)
+        if self.effects.anti_clumping and physics.core_radius <= 0:
+            raise ValueError("core_radius: anti_clumping is on but core_radius is 0; allowed: 0 < core_radius <= h")
+
+        self.precision = precision
+        self.scalar = scalar = PRECISIONS[precision]
+        self.device = dev = resolve_device(device)
+        self.integrator_name = integrator
+        self.dt = float(dt)
+        self.step_count = 0
+        self.time = 0.0
+        if neighbour_mode == "auto":
+            neighbour_mode = "zplanes" if d == 2 else "groups"
+        self.neighbour_mode = neighbour_mode
+
+        self.kernels = k = make_rate_kernels(self.effects, d, scalar, neighbour_mode)
+        self.vec = k.vec
+        self.box_vec = k.vec(*self.box)
+        self.max_radius = physics.max_support(self.effects)
+        self.grid = NeighbourGrid(R, self.box, self.max_radius, self.n_total, d, scalar,
+                                  mode=neighbour_mode, device=dev)
+        self._force_query_radius = self.grid.query_radius(physics.force_pass_support(self.effects))
+
+        def arr(value, dtype):
+            return wp.array(value, dtype=dtype, device=dev)
+
+        n = self.n_total
+        pos = pos - self.box * np.floor(pos / self.box)
+        vel = np.zeros_like(pos) if velocities is None else np.asarray(velocities, dtype=float)
+        if vel.shape != pos.shape:
+            raise ValueError(f"velocities: expected shape {pos.shape}, got {vel.shape}")
+        m = np.ones((R, N)) if masses is None else np.broadcast_to(np.asarray(masses, float), (R, N))
+        if not np.all(m > 0):
+            raise ValueError("masses: allowed: > 0")
+        self.x = arr(pos.reshape(n, d), k.vec)
+        self.v = arr(vel.reshape(n, d), k.vec)
+        self.u = wp.zeros(n, dtype=scalar, device=dev)
+        self.mass = arr(np.ascontiguousarray(m).reshape(n), scalar)
+        self.replica = arr(np.repeat(np.arange(R, dtype=np.int32), N), wp.int32)
+        self.status = wp.zeros(R, dtype=wp.int32, device=dev)
+        self.failed_step = arr(np.full(R, _INT_MAX, dtype=np.int32), wp.int32)
+        self._pending = wp.zeros(R, dtype=wp.int32, device=dev)
+        self._step_counter = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.graph_capture = (not wp.get_device(dev).is_cpu) if graph_capture is None else bool(graph_capture)
+        self._graph = None
+        self._graph_dt = None
+        self._speed2 = None
+        self.thermostat_work = wp.zeros(R, dtype=wp.float64, device=dev)
+        self._target = arr(self.target_temperature, wp.float64)
+        self._M = arr(self.gradient_coefficient, scalar)
+        self._total_mass = arr(m.sum(axis=1), wp.float64)
+
+        self._allocate_rate_fields(n, R, scalar, k)
+
+        self._sum = ReplicaSum(R, N, scalar, dev)
+        self._sum_out = wp.zeros(R, dtype=wp.float64, device=dev)
+        self._scale = wp.zeros(R, dtype=scalar, device=dev)
+        self._thermo_scale, self._thermo_apply = thermostat_kernels(scalar)
+        self._health, self._commit = health_kernel(d, scalar)
+        self.integrator = make_integrator(integrator, self)
+
+        if temperature is not None:
+            self.set_temperature(temperature)
+        else:
+            uu = np.asarray(internal_energy, dtype=float)
+            if uu.shape != (R, N):
+                raise ValueError(f"internal_energy: expected shape {(R, N)}, got {uu.shape}")
+            self.u.assign(arr(uu.reshape(n), scalar))
+
+    def _allocate_rate_fields(self, n: int, R: int, scalar, k) -> None:
+        """The fields of a rate evaluation, (n,) each; a term's own fields have length 1 while
+        the term is off (they are passed to the kernels but never read)."""
+        dev = self.device
+        self.rho = wp.zeros(n, dtype=scalar, device=dev)
+        self.rhobar = wp.zeros(n, dtype=scalar, device=dev)
+        self.temperature = wp.zeros(n, dtype=scalar, device=dev)
+        self.sound_speed = wp.zeros(n, dtype=scalar, device=dev)
+        self.stress_h = wp.zeros(n, dtype=k.stress_t, device=dev)
+        self.stress_H = wp.zeros(n if self.effects.cohesion else 1, dtype=k.stress_t, device=dev)
+        e = self.effects
+        self.velocity_gradient = wp.zeros(n if e.viscosity else 1, dtype=k.mat, device=dev)
+        self.grad_rhobar = wp.zeros(n if e.capillary else 1, dtype=k.vec, device=dev)
+        self.lap_rhobar = wp.zeros(n if e.capillary else 1, dtype=scalar, device=dev)
+        self.core_energy = wp.zeros(n if e.anti_clumping else 1, dtype=scalar, device=dev)
+        self.hs = wp.zeros(n if e.adaptive_h else 1, dtype=scalar, device=dev)
+        self._log_pilot = wp.zeros(n if e.adaptive_h else 1, dtype=scalar, device=dev)
+        self._log_mean = wp.zeros(R, dtype=wp.float64, device=dev)
+        self.dvdt = wp.zeros(n, dtype=k.vec, device=dev)
+        self.dudt = wp.zeros(n, dtype=scalar, device=dev)
+
+
+    # ------------------------------------------------------------------ rates
+    def _neighbour_inputs(self):
+        return [self.grid.id, self.grid.points]
+
+    def rates(self, x: wp.array, v: wp.array, u: wp.array) -> None:
+        """Evaluate every pass at the state (x, v, u); writes rho, rhobar, temperature, the
+        stresses, dvdt and dudt of this batch."""
+        p, k, dev, s = self.physics, self.kernels, self.device, self.scalar
+        n = self.n_total
+        self.grid.build(x, self.replica)
+        g = self._neighbour_inputs()
+        common = [x, self.replica, self.status, self.mass, self.box_vec]
+        h0, H0 = s(p.h), s(p.H)
+        if self.effects.adaptive_h:
+            wp.launch(k.pilot_density, dim=n, inputs=[*g, self.grid.query_radius(p.h), *common, h0,
+                                                      self._log_pilot], device=dev)
+            self._sum(self._log_pilot, self._log_mean)
+            wp.launch(_scale_kernel(), dim=self.n_replicas,
+                      inputs=[self._log_mean, 1.0 / self.n_per_replica], device=dev)
+            wp.launch(k.adaptive_length, dim=n,
+                      inputs=[self._log_pilot, self.replica, self.status, self._log_mean, h0,
+                              s(p.adke_k), s(p.adke_eps), s(p.h * p.h_min_factor),
+                              s(p.h * p.h_max_factor), self.hs], device=dev)
+        qr = self.grid.query_radius(self.max_radius)
+        wp.launch(k.density, dim=n,
+                  inputs=[*g, qr, x, v, self.replica, self.status, self.mass, self.box_vec, h0, H0,
+                          self.hs, s(p.a), self.rho, self.rhobar, self.dvdt, self.dudt], device=dev)
+        wp.launch(k.stress, dim=n,
+                  inputs=[*g, qr, x, v, u, self.replica, self.status, self.mass, self.box_vec, h0, H0,
+                          self.hs, self.rho, self.rhobar, self._M, s(p.a), s(p.b), s(p.kb), s(p.eta),
+                          s(p.eta_v), self.temperature, self.sound_speed, self.stress_h, self.stress_H,
+                          self.velocity_gradient, self.grad_rhobar, self.lap_rhobar], device=dev)
+        wp.launch(k.forces, dim=n,
+                  inputs=[*g, self._force_query_radius, x, v, self.replica, self.status, self.mass,
+                          self.box_vec, h0, H0, self.hs, self.rho, self.temperature,
+                          self.sound_speed, self.stress_h, self.stress_H, s(p.alpha), s(p.beta),
+                          s(p.conductivity), s(p.core_strength), s(p.core_radius), self.dvdt,
+                          self.dudt, self.core_energy], device=dev)
+
+    def evaluate_rates(self) -> dict[str, np.ndarray]:
+        """Evaluate the rates once at the current state and return them as NumPy arrays:
+        rho, rhobar, temperature, sound_speed, h (R, N); dvdt (R, N, d); dudt (R, N); and, when
+        their effects are on, velocity_gradient (R, N, d, d), grad_rhobar (R, N, d),
+        lap_rhobar (R, N), core_energy (R,) (the pair potential Phi of each replica)."""
+        self.rates(self.x, self.v, self.u)
+        self.integrator.invalidate()
+        R, N, d = self.n_replicas, self.n_per_replica, self.dim
+        out = {
+            "rho": self.rho.numpy().reshape(R, N).astype(float),
+            "rhobar": self.rhobar.numpy().reshape(R, N).astype(float),
+            "temperature": self.temperature.numpy().reshape(R, N).astype(float),
+            "sound_speed": self.sound_speed.numpy().reshape(R, N).astype(float),
+            "dvdt": self.dvdt.numpy().reshape(R, N, d).astype(float),
+            "dudt": self.dudt.numpy().reshape(R, N).astype(float),
+        }
+        out["h"] = (self.hs.numpy().reshape(R, N).astype(float) if self.effects.adaptive_h
+                    else np.full((R, N), self.physics.h))
+        if self.effects.viscosity:
+            out["velocity_gradient"] = self.velocity_gradient.numpy().reshape(R, N, d, d).astype(float)
+        if self.effects.capillary:
+            out["grad_rhobar"] = self.grad_rhobar.numpy().reshape(R, N, d).astype(float)
+            out["lap_rhobar"] = self.lap_rhobar.numpy().reshape(R, N).astype(float)
+        out["core_energy"] = self._core_energy()
+        return out
+
+    # ------------------------------------------------------------------ stepping
+    def set_temperature(self, temperature) -> None:
+        """Set u so that every particle has temperature T (scalar, (R,) or (R, N)), from the
+        densities of the current configuration: u_i = k_b T_i - a rhobar_i."""
+        R, N = self.n_replicas, self.n_per_replica
+        T = np.broadcast_to(np.asarray(temperature, dtype=float).reshape(
+            (R, 1) if np.ndim(temperature) == 1 else np.shape(temperature)), (R, N))
+        if not np.all(T > 0):
+            raise ValueError("temperature: allowed: > 0")
+        self.rates(self.x, self.v, self.u)
+        rhobar = self.rhobar.numpy().reshape(R, N).astype(float)
+        u = self.physics.kb * T - (self.physics.a * rhobar if self.effects.cohesion else 0.0)
+        self.u.assign(wp.array(u.reshape(-1), dtype=self.scalar, device=self.device))
+        self.integrator.invalidate()
+
+    def set_target_temperature(self, target_temperature) -> None:
+        """Change the thermostat targets ((R,) or scalar, > 0)."""
+        self.target_temperature = _as_replica_array("target_temperature", target_temperature,
+                                                    self.n_replicas, 0.0, True)
+        self._target.assign(wp.array(self.target_temperature, dtype=wp.float64, device=self.device))
+
+    def step(self, n_steps: int = 1, callback=None) -> None:
+        """Advance ``n_steps`` steps of size ``dt``. ``callback(batch)`` runs after each step."""
+        for _ in range(int(n_steps)):
+            if self.graph_capture and self.integrator.rates_valid:
+                if self._graph is None or self._graph_dt != self.dt:
+                    wp.capture_begin(device=self.device)
+                    try:
+                        self._one_step()
+                    finally:
+                        self._graph = wp.capture_end(device=self.device)
+                    self._graph_dt = self.dt
+                wp.capture_launch(self._graph)
+            else:
+                self._one_step()
+            self.step_count += 1
+            self.time += self.dt
+            if callback is not None:
+                callback(self)
+
+    def _one_step(self) -> None:
+        """Every launch of one step; no host synchronisation, so it can be captured as a graph."""
+        self.integrator.step(self.dt)
+        if self.effects.thermostat:
+            self._apply_thermostat()
+        self._check_health()
+
+    def _apply_thermostat(self) -> None:
+        p, dev = self.physics, self.device
+        relax = 1.0 if p.thermostat_tau <= self.dt else self.dt / p.thermostat_tau
+        self._sum(self.temperature, self._sum_out, self.mass)
+        wp.launch(self._thermo_scale, dim=self.n_replicas,
+                  inputs=[self._sum_out, self._total_mass, self._target, self.status, relax, p.kb,
+                          self._scale, self.thermostat_work], device=dev)
+        wp.launch(self._thermo_apply, dim=self.n_total,
+                  inputs=[self.u, self.temperature, self.replica, self.status, self._scale,
+                          self.scalar(p.kb)], device=dev)
+
+    def _check_health(self) -> None:
+        wp.launch(self._health, dim=self.n_total,
+                  inputs=[self.x, self.v, self.u, self.rho, self.temperature, self.replica,
+                          self.status, self.scalar(self.physics.b), self.scalar(self.physics.speed_limit),
+                          self._step_counter, self.failed_step, self._pending], device=self.device)
+        wp.launch(self._commit, dim=self.n_replicas,
+                  inputs=[self._pending, self.status, self._step_counter], device=self.device)
+
+    # ------------------------------------------------------------------ read back
+    def state(self) -> dict[str, np.ndarray]:
+        """Current state as float64 NumPy arrays: positions, velocities (R, N, d);
+        internal_energy, masses, density, cohesive_density, temperature (R, N) (the last three
+        from the latest rate evaluation)."""
+        R, N, d = self.n_replicas, self.n_per_replica, self.dim
+        return {
+            "positions": self.x.numpy().reshape(R, N, d).astype(float),
+            "velocities": self.v.numpy().reshape(R, N, d).astype(float),
+            "internal_energy": self.u.numpy().reshape(R, N).astype(float),
+            "masses": self.mass.numpy().reshape(R, N).astype(float),
+            "density": self.rho.numpy().reshape(R, N).astype(float),
+            "cohesive_density": self.rhobar.numpy().reshape(R, N).astype(float),
+            "temperature": self.temperature.numpy().reshape(R, N).astype(float),
+        }
+
+    def set_state(self, positions=None, velocities=None, internal_energy=None) -> None:
+        """Overwrite parts of the state ((R, N, d) or (R, N) arrays)."""
+        n, d = self.n_total, self.dim
+        if positions is not None:
+            pos = np.asarray(positions, float).reshape(n, d)
+            with np.errstate(invalid="ignore"):
+                pos = pos - self.box * np.floor(pos / self.box)
+            self.x.assign(wp.array(pos, dtype=self.vec, device=self.device))
+        if velocities is not None:
+            self.v.assign(wp.array(np.asarray(velocities, float).reshape(n, d), dtype=self.vec,
+                                   device=self.device))
+        if internal_energy is not None:
+            self.u.assign(wp.array(np.asarray(internal_energy, float).reshape(n), dtype=self.scalar,
+                                   device=self.device))
+        self.integrator.invalidate()
+
+    def _core_energy(self) -> np.ndarray:
+        if not self.effects.anti_clumping:
+            return np.zeros(self.n_replicas)
+        return self._sum(self.core_energy, wp.zeros(self.n_replicas, dtype=wp.float64,
+                                                     device=self.device)).numpy()
+
+    def energies(self) -> dict[str, np.ndarray]:
+        """Per-replica energies (R,) float64 at the current state, summed on the device:
+        kinetic sum m v^2/2, internal sum m u, core (anti-clumping potential Phi, from the latest
+        rate evaluation), total = kinetic + internal + core, thermostat_work (energy added so
+        far) and mean_temperature (mass-weighted, from the latest rate evaluation)."""
+        if self._speed2 is None:
+            self._speed2 = wp.zeros(self.n_total, dtype=self.scalar, device=self.device)
+        wp.launch(_half_speed_squared_kernel(self.dim, self.scalar), dim=self.n_total,
+                  inputs=[self.v, self._speed2], device=self.device)
+        out = wp.zeros(self.n_replicas, dtype=wp.float64, device=self.device)
+        kinetic = self._sum(self._speed2, out, self.mass).numpy().copy()
+        internal = self._sum(self.u, out, self.mass).numpy().copy()
+        mean_T = self._sum(self.temperature, out, self.mass).numpy() / self._total_mass.numpy()
+        core = self._core_energy()
+        return {"kinetic": kinetic, "internal": internal, "core": core,
+                "total": kinetic + internal + core, "thermostat_work": self.thermostat_work.numpy().copy(),
+                "mean_temperature": mean_T}
+
+    def replica_status(self) -> list[dict]:
+        """One dict per replica: code, reason and the step of the first failure (None if ok)."""
+        codes = self.status.numpy()
+        steps = self.failed_step.numpy()
+        return [{"code": int(c), "reason": STATUS_REASONS[int(c)],
+                 "step": None if c == 0 else int(s)} for c, s in zip(codes, steps)]
+
+    @property
+    def running(self) -> np.ndarray:
+        """(R,) bool: replicas still running."""
+        return self.status.numpy() == 0
+
+
+@functools.lru_cache(maxsize=None)
+def _scale_kernel():
+    @wp.kernel(enable_backward=False, module="unique")
+    def scale(a: wp.array(dtype=wp.float64), factor: wp.float64):
+        r = wp.tid()
+        a[r] = a[r] * factor
+
+    return scale
+
+
+@functools.lru_cache(maxsize=None)
+def _half_speed_squared_kernel(dim: int, scalar):
+    vec = wp.types.vector(dim, scalar)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def half_speed_squared(v: wp.array(dtype=vec), out: wp.array(dtype=scalar)):
+        i = wp.tid()
+        out[i] = scalar(0.5) * wp.dot(v[i], v[i])
+
+    return half_speed_squared

@@ -1,0 +1,297 @@
+"""The rate passes of the smooth-particle van der Waals fluid, composed per effect set from the
+terms' Warp functions (`warpvdw.engine.terms`).
+
+`docs/equations.md` is the specification; the passes visit the neighbours three times (plus
+two for the adaptive smoothing length, `warpvdw.engine.terms.adaptive_h`):
+
+1. ``density``: rho_i (kernel h) and rhobar_i (kernel H, cohesion). With an isotropic
+   long-range stress (`Effects.cohesion_in_density_pass`) this pass also sums the cohesive
+   pair force and work, so pass 3 searches only within h.
+2. ``stress``: the per-particle equation of state (repulsion, cohesion) and, with a tensor
+   stress, the gradient pass (viscosity's velocity gradient, capillary's grad and laplacian
+   of rhobar). It stores A^h = P^h / rho^2 and A^H = P^H / rhobar^2, scalars without a tensor
+   stress, d x d matrices with one.
+3. ``forces``: dv_i/dt and du_i/dt, each term adding its pair contribution in turn
+   (repulsion, artificial viscosity, conduction, cohesion on the tensor path, the core).
+
+`make_rate_kernels` builds the kernels for one (effects, dim, precision, neighbour mode): a
+term that is off is absent from the generated code (``wp.static``), and the terms add into
+the accumulators in a fixed order, so an effect set always generates the same arithmetic.
+"""
+
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from warpvdw.engine.kernels import lucy
+from warpvdw.engine.neighbours import periodic_functions, query_function
+from warpvdw.engine.physics import Effects
+from warpvdw.engine.terms import (
+    adaptive_h,
+    anti_clumping,
+    artificial_viscosity,
+    capillary,
+    cohesion,
+    conduction,
+    repulsion,
+    viscosity,
+)
+
+# Failure codes of a replica (status array); 0 means running.
+STATUS_OK = 0
+STATUS_SPEED = 1
+STATUS_NEGATIVE_TEMPERATURE = 2
+STATUS_CLOSE_PACKING = 3
+STATUS_NOT_FINITE = 4
+STATUS_REASONS = {
+    STATUS_OK: "ok",
+    STATUS_SPEED: "velocity blow-up (speed above speed_limit)",
+    STATUS_NEGATIVE_TEMPERATURE: "negative temperature (u < -a rhobar)",
+    STATUS_CLOSE_PACKING: "density at or beyond close packing (rho b >= 1)",
+    STATUS_NOT_FINITE: "non-finite value (NaN or infinity)",
+}
+
+
+@functools.lru_cache(maxsize=None)
+def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNamespace:
+    """Warp kernels for one effect set: ``pilot_density``, ``adaptive_length`` (ADKE),
+    ``density``, ``stress``, ``forces`` and the types ``vec``, ``mat``, ``stress_t``.
+
+    Args:
+        effects: the terms to compile in.
+        dim: 2 or 3.
+        scalar: ``wp.float32`` or ``wp.float64``.
+        mode: neighbour mode, ``"groups"`` or ``"zplanes"`` (see `warpvdw.engine.neighbours`).
+    """
+    vec = wp.types.vector(dim, scalar)
+    mat = wp.types.matrix((dim, dim), scalar)
+    tensor = effects.tensor_stress
+    stress_t = mat if tensor else scalar
+    types = SimpleNamespace(vec=vec, mat=mat, stress_t=stress_t)
+    density = _density_pass(effects, dim, scalar, mode, types)
+    stress = _stress_pass(effects, dim, scalar, mode, types)
+    forces = _force_pass(effects, dim, scalar, mode, types)
+    pilot, length = adaptive_h.kernels(dim, scalar, mode)
+    return SimpleNamespace(pilot_density=pilot, adaptive_length=length, density=density,
+                           stress=stress, forces=forces, vec=vec, mat=mat, stress_t=stress_t)
+
+
+def _density_pass(effects: Effects, dim: int, scalar, mode: str, t):
+    """Pass 1: rho (and rhobar; with the fused cohesion, its pair force and work)."""
+    vec = t.vec
+    kernel_w, _ = lucy(dim, scalar)
+    min_image, _ = periodic_functions(dim, scalar)
+    neighbours = query_function(mode)
+    pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
+    coh = cohesion.funcs(dim, scalar, t.stress_t, effects.tensor_stress)
+    cohesive_density, fused_pair, fused_rates = coh["density"], coh["fused_pair"], coh["fused_rates"]
+    with_cohesion = effects.cohesion
+    fused = effects.cohesion_in_density_pass
+    zero = scalar(0.0)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def density(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+                x: wp.array(dtype=vec), v: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
+                status: wp.array(dtype=wp.int32), mass: wp.array(dtype=scalar), box: vec,
+                h0: scalar, H0: scalar, hs: wp.array(dtype=scalar), a: scalar,
+                rho: wp.array(dtype=scalar), rhobar: wp.array(dtype=scalar),
+                dvdt: wp.array(dtype=vec), dudt: wp.array(dtype=scalar)):
+        tid = wp.tid()
+        i = wp.hash_grid_point_id(grid, tid)
+        r = replica[i]
+        if status[r] != 0:
+            return
+        xi = x[i]
+        s_h = zero
+        s_H = zero
+        if wp.static(fused):
+            vi = v[i]
+            grad_sum = vec()
+            work = zero
+        for j in neighbours(grid, points[i], qr, r):
+            d = min_image(xi - x[j], box)
+            rr = wp.dot(d, d)
+            h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
+            dist = wp.sqrt(rr)
+            if rr < h_ij * h_ij:
+                s_h += mass[j] * kernel_w(dist, h_ij)
+            if wp.static(with_cohesion):
+                if rr < H_ij * H_ij:
+                    s_H += cohesive_density(mass[j], dist, H_ij)
+                    if wp.static(fused):
+                        grad_sum, work = fused_pair(grad_sum, work, mass[j], dist, H_ij, d,
+                                                    vi - v[j])
+        rho[i] = s_h
+        if wp.static(with_cohesion):
+            rhobar[i] = s_H
+        else:
+            rhobar[i] = s_h
+        if wp.static(fused):
+            acc, du = fused_rates(a, grad_sum, work)
+            dvdt[i] = acc
+            dudt[i] = du
+
+    return density
+
+
+def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t):
+    """Pass 2: the equation of state and, with a tensor stress, the gradient pass."""
+    vec, mat, stress_t = t.vec, t.mat, t.stress_t
+    _, kernel_f = lucy(dim, scalar)
+    min_image, _ = periodic_functions(dim, scalar)
+    neighbours = query_function(mode)
+    pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
+    pressure, sound, _, _ = repulsion.funcs(dim, scalar, stress_t, effects.tensor_stress)
+    cohesive_temperature = cohesion.funcs(dim, scalar, stress_t, effects.tensor_stress)["temperature"]
+    visc_gradient, visc_stress = viscosity.funcs(dim, scalar)
+    cap_gradient, cap_stress = capillary.funcs(dim, scalar)
+    with_cohesion, with_viscosity, with_capillary = (effects.cohesion, effects.viscosity,
+                                                     effects.capillary)
+    tensor = effects.tensor_stress
+    zero = scalar(0.0)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def stress(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+               x: wp.array(dtype=vec), v: wp.array(dtype=vec), u: wp.array(dtype=scalar),
+               replica: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
+               mass: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar,
+               hs: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
+               rhobar: wp.array(dtype=scalar), gradient_coefficient: wp.array(dtype=scalar),
+               a: scalar, b: scalar, kb: scalar, eta: scalar, eta_v: scalar,
+               temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
+               stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
+               velocity_gradient: wp.array(dtype=mat), grad_rhobar: wp.array(dtype=vec),
+               lap_rhobar: wp.array(dtype=scalar)):
+        tid = wp.tid()
+        i = wp.hash_grid_point_id(grid, tid)
+        r = replica[i]
+        if status[r] != 0:
+            return
+        rho_i = rho[i]
+        rb_i = rhobar[i]
+        if wp.static(with_cohesion):
+            T_i = cohesive_temperature(u[i], rb_i, a, kb)
+        else:
+            T_i = u[i] / kb
+        temperature[i] = T_i
+        p_rep = pressure(rho_i, T_i, kb, b)
+        sound_speed[i] = sound(rho_i, T_i, kb, b)
+        if wp.static(tensor):
+            xi = x[i]
+            vi = v[i]
+            G = mat()
+            g = vec()
+            lap = zero
+            for j in neighbours(grid, points[i], qr, r):
+                d = min_image(xi - x[j], box)
+                rr = wp.dot(d, d)
+                h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
+                dist = wp.sqrt(rr)
+                if wp.static(with_viscosity):
+                    if rr < h_ij * h_ij:
+                        G = visc_gradient(G, mass[j], rho[j], v[j] - vi, -kernel_f(dist, h_ij) * d)
+                if wp.static(with_capillary):
+                    if rr < H_ij * H_ij:
+                        g, lap = cap_gradient(g, lap, mass[j], rhobar[j], rb_i,
+                                              kernel_f(dist, H_ij), d)
+            ident = wp.identity(n=wp.static(dim), dtype=scalar)
+            P_h = p_rep * ident
+            if wp.static(with_viscosity):
+                P_h = visc_stress(P_h, G, eta, eta_v)
+                velocity_gradient[i] = G
+            P_H = (-a * rb_i * rb_i) * ident
+            if wp.static(with_capillary):
+                P_H = cap_stress(P_H, gradient_coefficient[r], rb_i, lap, g)
+                grad_rhobar[i] = g
+                lap_rhobar[i] = lap
+            stress_h[i] = P_h / (rho_i * rho_i)
+            if wp.static(with_cohesion):
+                stress_H[i] = P_H / (rb_i * rb_i)
+        else:
+            stress_h[i] = p_rep / (rho_i * rho_i)
+            if wp.static(with_cohesion):
+                stress_H[i] = -a
+
+    return stress
+
+
+def _force_pass(effects: Effects, dim: int, scalar, mode: str, t):
+    """Pass 3: every term adds its pair contribution to dv/dt and du/dt, in a fixed order."""
+    vec, stress_t = t.vec, t.stress_t
+    _, kernel_f = lucy(dim, scalar)
+    min_image, _ = periodic_functions(dim, scalar)
+    neighbours = query_function(mode)
+    pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
+    repulsion_pair = repulsion.funcs(dim, scalar, stress_t, effects.tensor_stress)[3]
+    cohesion_pair = cohesion.funcs(dim, scalar, stress_t, effects.tensor_stress)["pair"]
+    av_pair = artificial_viscosity.funcs(dim, scalar)
+    heat_pair = conduction.funcs(dim, scalar)
+    core_pair = anti_clumping.funcs(dim, scalar)
+    fused = effects.cohesion_in_density_pass
+    cohesion_tensor = effects.cohesion and effects.tensor_stress
+    with_av, with_heat, with_core = (effects.artificial_viscosity, effects.conduction,
+                                     effects.anti_clumping)
+    zero = scalar(0.0)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def forces(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+               x: wp.array(dtype=vec), v: wp.array(dtype=vec),
+               replica: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
+               mass: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar,
+               hs: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
+               temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
+               stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
+               alpha: scalar, beta: scalar, conductivity: scalar,
+               core_strength: scalar, core_radius: scalar,
+               dvdt: wp.array(dtype=vec), dudt: wp.array(dtype=scalar),
+               core_energy: wp.array(dtype=scalar)):
+        tid = wp.tid()
+        i = wp.hash_grid_point_id(grid, tid)
+        r = replica[i]
+        if status[r] != 0:
+            return
+        xi = x[i]
+        vi = v[i]
+        A_hi = stress_h[i]
+        if wp.static(fused):
+            acc = dvdt[i]
+            du = dudt[i]
+        else:
+            acc = vec()
+            du = zero
+        phi = zero
+        if wp.static(cohesion_tensor):
+            A_Hi = stress_H[i]
+        for j in neighbours(grid, points[i], qr, r):
+            if j == i:
+                continue
+            d = min_image(xi - x[j], box)
+            rr = wp.dot(d, d)
+            h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
+            dist = wp.sqrt(rr)
+            m_j = mass[j]
+            vij = vi - v[j]
+            if rr < h_ij * h_ij:
+                f_h = kernel_f(dist, h_ij)
+                grad_w = -f_h * d
+                acc, du = repulsion_pair(acc, du, m_j, A_hi + stress_h[j], vij, grad_w)
+                if wp.static(with_av):
+                    acc, du = av_pair(acc, du, m_j, vij, d, rr, h_ij, sound_speed[i],
+                                      sound_speed[j], rho[i], rho[j], alpha, beta, grad_w)
+                if wp.static(with_heat):
+                    du = heat_pair(du, m_j, rho[i], rho[j], conductivity, temperature[i],
+                                   temperature[j], f_h)
+            if wp.static(cohesion_tensor):
+                if rr < H_ij * H_ij:
+                    acc, du = cohesion_pair(acc, du, m_j, A_Hi + stress_H[j], vij,
+                                            -kernel_f(dist, H_ij) * d)
+            if wp.static(with_core):
+                acc, phi = core_pair(acc, phi, rr, d, mass[i], core_strength, core_radius)
+        dvdt[i] = acc
+        dudt[i] = du
+        if wp.static(with_core):
+            core_energy[i] = phi
+
+    return forces

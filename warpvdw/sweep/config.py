@@ -1,0 +1,594 @@
+"""Sweep files: YAML -> a validated `SweepConfig`, with every problem reported at once.
+
+A sweep file names a scene, its parameters, a grid of temperatures x gradient coefficients M x
+replicas, and how to run it (steps, time step, integrator, device, batching, cluster)::
+
+    scene:
+      name: quench              # quench | slab | droplet | bubble
+      n_particles: 300          # any `warpvdw.scenes.SceneParameters` field except the ones
+      mean_density: 0.6         # set at the top level (temperature, M, steps, dt, ...)
+    temperatures: [0.7, 0.9]    # list, number, {start, stop, num} or {start, stop, step}
+    M: [1.0]
+    replicas: 2
+    equilibration_steps: 100
+    steps: 2000
+    sample_every: 50
+    integrator: verlet          # verlet | rk4
+    dt: 0.05
+    precision: float32          # float32 | float64
+    device: auto                # auto | cpu | cuda | cuda:N
+    batch_size: 64              # optional: most replicas per batch (default: fits the device)
+    checkpoint_every: 10        # optional: checkpoint each batch every 10 samples (0: never)
+    cluster:                    # optional: run on Dask
+      scheduler: tcp://host:8786    # or n_workers: 4 for a local cluster
+
+Validation runs in two passes that both always run: pydantic checks the structure (unknown
+keys, types; extra keys are forbidden everywhere), then range and consistency checks run on
+every value that has the right type. `ConfigError` lists all problems, each naming its key path
+(``temperatures[2]``, ``scene.H``), the bad value and what is allowed. Nothing in this module
+touches a device: a sweep can be validated on a machine without a GPU.
+
+All quantities are in the reduced units of `warpvdw.engine.physics` (a = 2, b = 0.5, k_b = 1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import math
+import re
+import types
+import typing
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal, Optional, Union
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Tag,
+    ValidationError,
+    create_model,
+)
+
+from warpvdw.problems import ConfigError, _Checker, _short, format_path
+from warpvdw.scenes.coexistence import window_problems
+from warpvdw.scenes.geometry import bulk_geometry_problems, resolve_geometry
+from warpvdw.scenes.parameters import (
+    SCENES,
+    SceneParameters,
+    _check_run_values,
+    _check_scene_values,
+    scene_parameter_problems,
+)
+
+#: Keys of `SceneParameters` that a sweep sets at the top level (not under ``scene:``).
+RUN_KEYS = ("equilibration_steps", "steps", "sample_every", "integrator", "dt", "precision",
+            "retry_unstable")
+#: Keys of `SceneParameters` that come from the grid.
+GRID_KEYS = {"temperature": "temperatures", "M": "M"}
+#: Largest number of values a range may expand to.
+MAX_AXIS_VALUES = 100_000
+
+_DEVICE_PATTERN = re.compile(r"^(auto|cpu|cuda|cuda:\d+)$")
+
+
+class SweepWarning(UserWarning):
+    """A legal but suspicious sweep setting (printed, never fatal)."""
+
+
+# --------------------------------------------------------------------------- pydantic schema
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class LinspaceRange(_Strict):
+    """``{start, stop, num}``: ``num`` evenly spaced values from start to stop inclusive."""
+
+    start: float
+    stop: float
+    num: int
+
+
+class StepRange(_Strict):
+    """``{start, stop, step}``: start, start + step, ... up to stop inclusive (within 1e-9 step)."""
+
+    start: float
+    stop: float
+    step: float
+
+
+def _axis_kind(value: Any) -> str | None:
+    if isinstance(value, dict):
+        has_num, has_step = "num" in value, "step" in value
+        if has_num == has_step:
+            return None  # neither or both: reported as a bad range
+        return "<step>" if has_step else "<linspace>"
+    if isinstance(value, (list, tuple)):
+        return "<list>"
+    return "<number>"
+
+
+Axis = Annotated[
+    Union[
+        Annotated[list[float], Tag("<list>")],
+        Annotated[LinspaceRange, Tag("<linspace>")],
+        Annotated[StepRange, Tag("<step>")],
+        Annotated[float, Tag("<number>")],
+    ],
+    Discriminator(_axis_kind),
+]
+
+AXIS_ALLOWED = ("a number, a list of numbers, {start, stop, num} (linspace) or "
+                "{start, stop, step}")
+
+
+class ClusterSection(_Strict):
+    """``cluster:``: run one Dask task per batch.
+
+    Attributes:
+        scheduler: address of an existing dask.distributed scheduler (``tcp://host:8786``).
+        n_workers: start a `distributed.LocalCluster` with this many worker processes instead.
+        threads_per_worker: threads of each local worker (Warp's CPU device uses one).
+        gpu_resource: name of the worker resource a CUDA batch asks one unit of; start remote
+            workers with ``dask worker ADDRESS --resources GPU=1`` (one per GPU).
+    """
+
+    scheduler: Optional[str] = None
+    n_workers: Optional[int] = None
+    threads_per_worker: int = 1
+    gpu_resource: str = "GPU"
+
+
+def _scene_field_types() -> dict[str, tuple[Any, Any]]:
+    """pydantic (type, default) of each `SceneParameters` field a ``scene:`` section may set."""
+    hints = typing.get_type_hints(SceneParameters)
+    out = {}
+    for f in dataclasses.fields(SceneParameters):
+        tp = hints[f.name]
+        origin = typing.get_origin(tp)
+        args = typing.get_args(tp)
+        if tp is dict or origin is dict:
+            tp = dict[str, bool]
+        elif origin in (Union, types.UnionType) and any(typing.get_origin(a) is tuple for a in args):
+            tp = Optional[list[float]]
+        elif origin is tuple:
+            tp = list[float]
+        out[f.name] = (tp, None)
+    return out
+
+
+_SCENE_TYPES = _scene_field_types()
+
+SceneSection = create_model(
+    "SceneSection",
+    __base__=_Strict,
+    name=(Literal[SCENES], ...),  # type: ignore[valid-type]
+    **{k: (Optional[tp], None) for k, (tp, _) in _SCENE_TYPES.items()
+       if k not in RUN_KEYS and k not in GRID_KEYS},
+)
+
+# `--set key=value` overrides of `warpvdw scene`: every SceneParameters field.
+SceneOverrides = create_model(
+    "SceneOverrides", __base__=_Strict,
+    **{k: (Optional[tp], None) for k, (tp, _) in _SCENE_TYPES.items()},
+)
+
+
+class SweepFile(_Strict):
+    """Top level of a sweep file (see the module docstring and `load_sweep`)."""
+
+    description: str = ""
+    scene: SceneSection
+    temperatures: Axis
+    M: Axis
+    replicas: int
+    equilibration_steps: int = SceneParameters.equilibration_steps
+    steps: int = SceneParameters.steps
+    sample_every: int = SceneParameters.sample_every
+    integrator: Literal["verlet", "rk4"] = SceneParameters.integrator  # type: ignore[assignment]
+    dt: Union[float, Literal["auto"]] = SceneParameters.dt
+    retry_unstable: int = SceneParameters.retry_unstable
+    precision: Literal["float32", "float64"] = SceneParameters.precision  # type: ignore[assignment]
+    device: Optional[str] = None
+    batch_size: Optional[int] = None
+    checkpoint_every: int = 0
+    cluster: Optional[ClusterSection] = None
+
+
+_ALLOWED_KEYS = {
+    (): list(SweepFile.model_fields),
+    ("scene",): list(SceneSection.model_fields),
+    ("cluster",): list(ClusterSection.model_fields),
+    ("temperatures",): ["start", "stop", "num", "step"],
+    ("M",): ["start", "stop", "num", "step"],
+}
+
+
+# --------------------------------------------------------------------------- YAML loading
+
+_FLOAT_RE = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)
+                           |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?)$""", re.X)
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that reads ``1e-3`` as a float (YAML 1.1 wants ``1.0e-3``) and records
+    duplicate keys instead of silently keeping the last one."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            try:
+                key = self.construct_object(key_node, deep=True)
+                hash(key)
+            except Exception:  # unhashable keys: let the base class complain
+                continue
+            if key in seen:
+                self.duplicate_keys.append(
+                    f"{key}: given twice (lines {seen[key] + 1} and {key_node.start_mark.line + 1}); "
+                    "allowed: each key once")
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_RE, list("-+0123456789."))
+
+
+def _load_yaml(text: str, source: str) -> tuple[Any, list[str]]:
+    loader = _Loader(text)
+    loader.duplicate_keys = []
+    try:
+        data = loader.get_single_data()
+    except yaml.YAMLError as exc:
+        raise ConfigError([f"YAML syntax: {exc}".replace("\n", " ")], source) from None
+    finally:
+        loader.dispose()
+    return data, loader.duplicate_keys
+
+
+# --------------------------------------------------------------------------- error formatting
+
+
+def _clean_loc(loc) -> tuple:
+    return tuple(p for p in loc if not (isinstance(p, str) and p.startswith("<")))
+
+
+def _pydantic_problems(exc: ValidationError, allowed_keys: dict | None = None
+                       ) -> tuple[list[str], set[tuple]]:
+    """Readable problems and the set of (cleaned) locations that failed. ``allowed_keys``:
+    parent location -> the keys allowed there (for unknown-key messages)."""
+    allowed_keys = _ALLOWED_KEYS if allowed_keys is None else allowed_keys
+    problems, bad = [], set()
+    for err in exc.errors():
+        loc = _clean_loc(err["loc"])
+        bad.add(loc)
+        path = format_path(loc)
+        kind = err["type"]
+        value = err.get("input")
+        if kind == "extra_forbidden":
+            key = loc[-1]
+            parent = loc[:-1]
+            allowed = allowed_keys.get(parent, [])
+            if parent == ("scene",) and key in RUN_KEYS:
+                problems.append(f"{path}: set {key!r} at the top level of the sweep file, not under scene:")
+                continue
+            if parent == ("scene",) and key in GRID_KEYS:
+                problems.append(f"{path}: {key!r} comes from the grid; set {GRID_KEYS[key]!r} at the "
+                                "top level")
+                continue
+            hint = difflib.get_close_matches(str(key), allowed, n=1)
+            did = f" (did you mean {hint[0]!r}?)" if hint else ""
+            problems.append(f"{path}: unknown key{did}; allowed: {', '.join(allowed)}")
+        elif kind == "missing":
+            problems.append(f"{path}: missing; required")
+        elif kind in ("union_tag_invalid", "union_tag_not_found"):
+            problems.append(f"{path}: got {_short(value)}; allowed: a range with exactly one of "
+                            "num (linspace) or step: {start, stop, num} or {start, stop, step}")
+        elif err["loc"] and err["loc"][-1] == "<number>":
+            problems.append(f"{path}: got {_short(value)}; allowed: {AXIS_ALLOWED}")
+        else:
+            msg = err["msg"]
+            msg = msg[len("Input should be "):] if msg.startswith("Input should be ") else msg
+            problems.append(f"{path}: got {_short(value)}; allowed: {msg}")
+    return problems, bad
+
+
+# --------------------------------------------------------------------------- range checks
+
+
+def _expand_axis(raw, loc: tuple, chk: _Checker, *, lower: float, strict: bool,
+                 what: str) -> list[float] | None:
+    """Values of a grid axis (sorted ascending, rounded to 12 significant digits), or None
+    when it has problems (recorded in ``chk``). ``lower``/``strict``: each value must be
+    > lower (strict) or >= lower."""
+    if not chk.valid(loc) or raw is None:
+        return None
+    bound = f"{'>' if strict else '>='} {lower:g}"
+
+    def in_range(v):
+        return math.isfinite(v) and (v > lower if strict else v >= lower)
+
+    values: list[float] = []
+    ok = True
+    if isinstance(raw, dict):
+        start, stop = raw["start"], raw["stop"]
+        for key in ("start", "stop"):
+            if not in_range(raw[key]):
+                chk.add(loc + (key,), raw[key], f"a finite number {bound} ({what})")
+                ok = False
+        if "num" in raw:
+            num = raw["num"]
+            if num < 1 or num > MAX_AXIS_VALUES:
+                chk.add(loc + ("num",), num, f"1 <= num <= {MAX_AXIS_VALUES}")
+                ok = False
+            if ok:
+                values = [start] if num == 1 else [start + (stop - start) * k / (num - 1) for k in range(num)]
+                if num > 1 and start == stop:
+                    chk.add(loc + ("stop",), stop, "stop != start when num > 1 (values would repeat)")
+                    ok = False
+        else:
+            step = raw["step"]
+            if not (math.isfinite(step) and step > 0):
+                chk.add(loc + ("step",), step, "a finite number > 0")
+                ok = False
+            elif ok and stop < start:
+                chk.add(loc + ("stop",), stop, f">= start = {start:g} (step ranges count upwards)")
+                ok = False
+            elif ok:
+                n = int(math.floor((stop - start) / step + 1e-9)) + 1
+                if n > MAX_AXIS_VALUES:
+                    chk.add(loc + ("step",), step, f"a step giving at most {MAX_AXIS_VALUES} values")
+                    ok = False
+                else:
+                    values = [start + k * step for k in range(n)]
+        if not ok:
+            return None
+    else:
+        items = raw if isinstance(raw, list) else [raw]
+        if not items:
+            chk.add(loc, raw, "at least one value")
+            return None
+        seen: dict[float, int] = {}
+        for i, v in enumerate(items):
+            iloc = loc + (i,) if isinstance(raw, list) else loc
+            if not in_range(v):
+                chk.add(iloc, v, f"a finite number {bound} ({what})")
+                ok = False
+                continue
+            key = float(f"{v:.12g}")
+            if key in seen:
+                chk.add(iloc, v, "distinct values", note=f" (same as {format_path(loc + (seen[key],))})")
+                ok = False
+            seen[key] = i
+        if not ok:
+            return None
+        values = list(items)
+    return sorted(float(f"{float(v):.12g}") for v in values)
+
+
+# --------------------------------------------------------------------------- the config object
+
+@dataclass(frozen=True)
+class Cluster:
+    """Resolved ``cluster:`` section (see `ClusterSection`)."""
+
+    scheduler: str | None = None
+    n_workers: int | None = None
+    threads_per_worker: int = 1
+    gpu_resource: str = "GPU"
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """A validated sweep: the grid, the scene's parameters and how to run it.
+
+    Attributes:
+        scene: scene name (`warpvdw.scenes.SCENES`).
+        temperatures: (nT,) target temperatures, ascending [reduced temperature].
+        Ms: (nM,) gradient coefficients M, ascending [reduced units].
+        replicas: replicas per (T, M) point; replica k has seed ``params.seed + k``.
+        params: `SceneParameters` shared by every point (its ``temperature`` and ``M`` are the
+            first grid values; each batch sets its own).
+        device: requested device ("cpu", "cuda", "cuda:N") or None for auto.
+        batch_size: most replicas (T x M x replica points) per batch, or None: fit the device.
+        checkpoint_every: checkpoint a running batch every this many samples (0: never); a
+            killed run resumes each unfinished batch from its last checkpoint.
+        cluster: `Cluster` or None.
+        description: free text from the file.
+        text: the sweep file's text, as read.
+        path: where it was read from (None for text).
+        warnings: legal but suspicious settings (also issued as `SweepWarning`).
+        dt_rule, dt_limiting_effect: where the step came from when the file asked for
+            ``dt: auto`` (set by `warpvdw.sweep.resolve_time_step`; empty for a fixed dt).
+    """
+
+    scene: str
+    temperatures: tuple[float, ...]
+    Ms: tuple[float, ...]
+    replicas: int
+    params: SceneParameters
+    device: str | None = None
+    batch_size: int | None = None
+    checkpoint_every: int = 0
+    cluster: Cluster | None = None
+    description: str = ""
+    text: str = ""
+    path: str | None = None
+    warnings: tuple[str, ...] = ()
+    dt_rule: str = ""
+    dt_limiting_effect: str = ""
+
+    @property
+    def n_points(self) -> int:
+        """Number of (T, M, replica) points."""
+        return len(self.temperatures) * len(self.Ms) * self.replicas
+
+    @property
+    def text_sha256(self) -> str:
+        """SHA-256 of the sweep file's text (hex)."""
+        return hashlib.sha256(self.text.encode()).hexdigest()
+
+    def parameter_dict(self) -> dict:
+        """Canonical scene parameters (all `SceneParameters` fields except temperature and M)."""
+        d = dataclasses.asdict(self.params)
+        for k in GRID_KEYS:
+            d.pop(k)
+        if d.get("box") is not None:
+            d["box"] = [float(x) for x in d["box"]]
+        return d
+
+    def identity(self) -> dict:
+        """What makes two sweeps the same sweep: scene, parameters, grid, package version.
+        Execution settings (device, batch_size, checkpoint_every, cluster) are not part of it."""
+        from warpvdw import __version__
+
+        return {"format": 1, "scene": self.scene, "parameters": self.parameter_dict(),
+                "temperatures": list(self.temperatures), "M": list(self.Ms),
+                "replicas": self.replicas, "warpvdw_version": __version__}
+
+    @property
+    def sweep_hash(self) -> str:
+        """Hash (16 hex digits) of `identity`: the id of the sweep a directory holds."""
+        from warpvdw.schema import config_hash
+
+        return config_hash(self.identity())
+
+def _merged_scene_values(given: dict) -> dict:
+    defaults = {f.name: f.default if f.default is not dataclasses.MISSING else f.default_factory()
+                for f in dataclasses.fields(SceneParameters)}
+    return {**defaults, **{k: v for k, v in given.items() if v is not None}}
+
+
+def parse_sweep(text: str, source: str = "sweep", path: str | None = None) -> SweepConfig:
+    """Validate a sweep file's text; see `load_sweep`."""
+    data, problems = _load_yaml(text, source)
+    if data is None:
+        raise ConfigError(["the file is empty; allowed: a mapping with scene, temperatures, M, "
+                           "replicas, ..."], source)
+    if not isinstance(data, dict):
+        raise ConfigError([f"(top level): got {_short(data)}; allowed: a mapping of keys "
+                           f"({', '.join(SweepFile.model_fields)})"], source)
+    if isinstance(data.get("scene"), str):
+        data["scene"] = {"name": data["scene"]}
+    bad: set[tuple] = set()
+    model = None
+    try:
+        model = SweepFile.model_validate(data)
+    except ValidationError as exc:
+        p, bad = _pydantic_problems(exc)
+        problems += p
+    chk = _Checker(bad)
+
+    raw_scene = data.get("scene") if isinstance(data.get("scene"), dict) else {}
+    scene_name = raw_scene.get("name") if chk.valid(("scene", "name")) else None
+    given = {k: v for k, v in raw_scene.items() if k != "name" and k in _SCENE_TYPES
+             and k not in RUN_KEYS and k not in GRID_KEYS and chk.valid(("scene", k))}
+    run_defaults = {k: SweepFile.model_fields[k].default for k in RUN_KEYS}
+    run_vals = {**run_defaults, **{k: data[k] for k in RUN_KEYS if k in data}}
+
+    temps = _expand_axis(data.get("temperatures"), ("temperatures",), chk, lower=0.0, strict=True,
+                         what="temperatures must be > 0; supercritical ones are allowed")
+    Ms = _expand_axis(data.get("M"), ("M",), chk, lower=0.0, strict=False,
+                      what="M >= 0; M = 0 switches the capillary term off")
+    chk.number(("replicas",), data.get("replicas"), ge=1, integer=True)
+    _check_run_values(run_vals, chk)
+    values = _merged_scene_values(given)
+    _check_scene_values(values, chk, ("scene",), scene_name, temps, Ms)
+    if "batch_size" in data and data["batch_size"] is not None:
+        chk.number(("batch_size",), data["batch_size"], ge=1, integer=True)
+    if "checkpoint_every" in data and data["checkpoint_every"] is not None:
+        chk.number(("checkpoint_every",), data["checkpoint_every"], ge=0, integer=True)
+    dev = data.get("device")
+    if dev is not None and chk.valid(("device",)) and not _DEVICE_PATTERN.match(dev):
+        chk.add(("device",), dev, "'auto', 'cpu', 'cuda' or 'cuda:N'")
+    cl = data.get("cluster")
+    if isinstance(cl, dict) and chk.valid(("cluster",)):
+        if cl.get("scheduler") is not None and cl.get("n_workers") is not None:
+            chk.add(("cluster", "n_workers"), cl["n_workers"],
+                    "either cluster.scheduler (an existing cluster) or cluster.n_workers (a local one)")
+        if cl.get("n_workers") is not None:
+            chk.number(("cluster", "n_workers"), cl["n_workers"], ge=1, integer=True)
+        chk.number(("cluster", "threads_per_worker"), cl.get("threads_per_worker", 1), ge=1,
+                   integer=True)
+    problems += chk.problems
+    if problems or model is None:
+        raise ConfigError(problems or ["invalid sweep file"], source)
+
+    for w in chk.warnings:
+        warnings.warn(f"{source}: {w}", SweepWarning, stacklevel=3)
+    box = values.get("box")
+    params = SceneParameters(**{**values, "box": tuple(box) if box is not None else None,
+                                **run_vals, "temperature": temps[0], "M": Ms[0]})
+    # one geometry for the whole grid: sized for (or checked at) its widest interfaces
+    try:
+        params = resolve_geometry(model.scene.name, params, temps, Ms)
+        geometry = bulk_geometry_problems(model.scene.name, params, temps, Ms)
+    except ValueError as exc:   # a geometry that cannot be built (the message names the key)
+        raise ConfigError([f"scene.{exc}"], source) from None
+    if geometry:
+        raise ConfigError([f"scene.{p}" for p in geometry], source)
+    for w in window_problems(params):
+        warnings.warn(f"{source}: {w}", SweepWarning, stacklevel=3)
+    cluster = None
+    if model.cluster is not None:
+        cluster = Cluster(**model.cluster.model_dump())
+    device = None if model.device in (None, "auto") else model.device
+    return SweepConfig(scene=model.scene.name, temperatures=tuple(temps), Ms=tuple(Ms),
+                       replicas=model.replicas, params=params, device=device,
+                       batch_size=model.batch_size, cluster=cluster,
+                       checkpoint_every=model.checkpoint_every,
+                       description=model.description, text=text, path=path,
+                       warnings=tuple(chk.warnings))
+
+
+def load_sweep(path) -> SweepConfig:
+    """Read and validate a sweep file; nothing runs and no device is touched.
+
+    Args:
+        path: a YAML sweep file (schema in the module docstring and ``sweeps/*.yaml``).
+    Returns:
+        `SweepConfig`.
+    Raises:
+        ConfigError: every problem of the file at once (unknown keys, wrong types, out of
+            range values), each naming its key path, the bad value and what is allowed.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError([f"cannot read the file: {exc.strerror or exc}"], str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError([f"not a text file: byte {exc.start} is not UTF-8; allowed: a YAML "
+                           "sweep file (see sweeps/*.yaml)"], str(path)) from None
+    if "\x00" in text:
+        raise ConfigError(["not a text file (it holds NUL bytes); allowed: a YAML sweep file "
+                           "(see sweeps/*.yaml)"], str(path))
+    return parse_sweep(text, source=str(path), path=str(p))
+
+
+def validate_scene_parameters(overrides: dict) -> SceneParameters:
+    """`SceneParameters` from ``key -> value`` overrides (``warpvdw scene --set k=v``), with the
+    same type and range checks as a sweep's ``scene:`` section plus the run keys (temperature,
+    M, steps, dt, ...). Raises `ConfigError` (a ValueError) naming every bad key."""
+    source = "scene parameters"
+    if not isinstance(overrides, dict):
+        raise ConfigError([f"got {_short(overrides)}; allowed: key=value pairs"], source)
+    problems: list[str] = []
+    bad: set[tuple] = set()
+    try:
+        SceneOverrides.model_validate(overrides)
+    except ValidationError as exc:
+        problems, bad = _pydantic_problems(exc, {(): list(SceneOverrides.model_fields)})
+    chk = _Checker(bad)
+    given = {k: v for k, v in overrides.items() if k in _SCENE_TYPES and chk.valid((k,))}
+    values = _merged_scene_values(given)
+    problems += scene_parameter_problems(values, chk)
+    if problems:
+        raise ConfigError(problems, source)
+    box = values.get("box")
+    return SceneParameters(**{**values, "box": tuple(box) if box is not None else None})

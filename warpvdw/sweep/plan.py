@@ -1,0 +1,192 @@
+"""How a sweep is tiled into batches: blocks of temperatures x M x replicas, each with an id
+that is the hash of its canonical configuration, and the step resolved once for the grid."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from warpvdw.schema import config_hash
+from warpvdw.sweep.config import SweepConfig
+from warpvdw.sweep.resources import BYTES_PER_PARTICLE
+
+#: Default replicas per batch on Warp's (single-threaded) CPU device.
+CPU_BATCH_REPLICAS = 64
+
+
+#: Particles per batch aimed at on a GPU (enough to fill an H100-class device).
+GPU_TARGET_PARTICLES = 4_000_000
+
+
+GRID_DIMS = ("temperature", "M", "replica")
+
+
+@dataclass(frozen=True)
+class BatchSpec:
+    """One batch: the block temperatures x Ms x replicas [replica_start, replica_stop).
+
+    Attributes:
+        batch_id: hash of `batch_config` (16 hex digits); the file is ``batches/<id>.nc``.
+        effects: label of the effect set compiled for it (e.g. ``cohesion+capillary+...``).
+        temperatures: (bT,) target temperatures [reduced].
+        Ms: (bM,) gradient coefficients.
+        replica_start, replica_stop: replica index range; seeds seed + replica.
+    """
+
+    batch_id: str
+    effects: str
+    temperatures: tuple[float, ...]
+    Ms: tuple[float, ...]
+    replica_start: int
+    replica_stop: int
+
+    @property
+    def n_replicas(self) -> int:
+        return self.replica_stop - self.replica_start
+
+    @property
+    def n_points(self) -> int:
+        """Replicas simulated by the batch: bT x bM x (replica_stop - replica_start)."""
+        return len(self.temperatures) * len(self.Ms) * self.n_replicas
+
+    def to_json(self) -> dict:
+        return {"id": self.batch_id, "effects": self.effects, "temperature": list(self.temperatures),
+                "M": list(self.Ms), "replica": [self.replica_start, self.replica_stop],
+                "n_points": self.n_points}
+
+    @classmethod
+    def from_json(cls, d: dict) -> "BatchSpec":
+        return cls(batch_id=d["id"], effects=d["effects"], temperatures=tuple(d["temperature"]),
+                   Ms=tuple(d["M"]), replica_start=int(d["replica"][0]),
+                   replica_stop=int(d["replica"][1]))
+
+
+def batch_config(cfg: SweepConfig, temperatures, Ms, replica_start: int, replica_stop: int) -> dict:
+    """Canonical parameters of a batch (its id is `warpvdw.schema.config_hash` of this); also
+    what `run_scene` records as the file's ``config`` attribute."""
+    ident = cfg.identity()
+    return {"format": 1, "scene": cfg.scene, "parameters": ident["parameters"],
+            "temperatures": [float(t) for t in temperatures], "M": [float(m) for m in Ms],
+            "replicas": [int(replica_start), int(replica_stop)],
+            "warpvdw_version": ident["warpvdw_version"]}
+
+
+def default_batch_size(params, device: str, free_memory: int | None = None) -> int:
+    """Most replicas per batch when the sweep file gives no ``batch_size``.
+
+    CPU: `CPU_BATCH_REPLICAS`. CUDA: about `GPU_TARGET_PARTICLES` particles per batch, capped
+    so the batch uses at most half the free device memory (`BYTES_PER_PARTICLE` each).
+
+    Args:
+        params: `SceneParameters` (n_particles, precision).
+        device: resolved Warp device name.
+        free_memory: free device memory [bytes]; queried from Warp when None.
+    """
+    if not str(device).startswith("cuda"):
+        return CPU_BATCH_REPLICAS
+    n = max(1, int(params.n_particles))
+    size = max(1, GPU_TARGET_PARTICLES // n)
+    if free_memory is None:
+        try:
+            import warp as wp
+
+            free_memory = int(wp.get_device(device).free_memory)
+        except Exception:  # pragma: no cover - depends on the driver
+            free_memory = 0
+    if free_memory:
+        per = BYTES_PER_PARTICLE.get(params.precision, 2048) * n
+        size = min(size, max(1, int(0.5 * free_memory // per)))
+    return size
+
+
+def _block_shape(nT: int, nM: int, nR: int, size: int) -> tuple[int, int, int]:
+    """Block (bT, bM, bR) with bT bM bR <= size, chunks balanced along each axis."""
+
+    def balanced(n, b):
+        b = max(1, min(n, b))
+        return math.ceil(n / math.ceil(n / b))
+
+    if nR >= size:
+        return 1, 1, balanced(nR, size)
+    per = size // nR  # (T, M) points per batch
+    bM = balanced(nM, per)
+    bT = balanced(nT, per // bM)
+    return bT, bM, nR
+
+
+def effect_groups(cfg: SweepConfig) -> list[tuple[str, tuple[float, ...]]]:
+    """[(effects label, Ms)] in ascending M: the Ms sharing one compiled effect set."""
+    from warpvdw.scenes.parameters import needed_effects
+
+    groups: dict[str, list[float]] = {}
+    for M in cfg.Ms:
+        groups.setdefault(needed_effects(cfg.scene, cfg.params, [M]).label(), []).append(M)
+    return [(label, tuple(ms)) for label, ms in groups.items()]
+
+
+def plan_batches(cfg: SweepConfig, batch_size: int) -> list[BatchSpec]:
+    """Tile the grid into batches of at most ``batch_size`` replicas.
+
+    Each effect group (`effect_groups`) is cut into blocks of bT temperatures x bM Ms x bR
+    replicas (`_block_shape`); the blocks of all groups cover every (T, M, replica) point
+    exactly once. Order: group, then temperature, M and replica blocks.
+    """
+    if batch_size < 1:
+        raise ValueError(f"batch_size: got {batch_size}; allowed: >= 1")
+    temps = list(cfg.temperatures)
+    specs = []
+    for label, Ms in effect_groups(cfg):
+        bT, bM, bR = _block_shape(len(temps), len(Ms), cfg.replicas, batch_size)
+        for i in range(0, len(temps), bT):
+            for j in range(0, len(Ms), bM):
+                for r0 in range(0, cfg.replicas, bR):
+                    r1 = min(cfg.replicas, r0 + bR)
+                    T_blk, M_blk = tuple(temps[i:i + bT]), tuple(Ms[j:j + bM])
+                    bid = config_hash(batch_config(cfg, T_blk, M_blk, r0, r1))
+                    specs.append(BatchSpec(bid, label, T_blk, M_blk, r0, r1))
+    return specs
+
+
+def batch_parameters(cfg: SweepConfig, spec: BatchSpec):
+    """`SceneParameters` of a batch: the sweep's, with seed shifted to the batch's first
+    replica (so replica k keeps seed ``seed + k``) and temperature / M set to the block's first."""
+    return cfg.params.replace(seed=cfg.params.seed + spec.replica_start,
+                              temperature=spec.temperatures[0], M=spec.Ms[0])
+
+
+def resolve_time_step(cfg: SweepConfig) -> SweepConfig:
+    """Replace ``dt: auto`` by the step `warpvdw.timestep.time_step_for_scene` chooses for the
+    whole grid (from the configuration alone, on the CPU, so it is the same on every rerun and
+    a replica's step never depends on its batch); a fixed dt is returned unchanged."""
+    if cfg.params.dt != "auto":
+        return cfg
+    from warpvdw.scenes.time_step import time_step_for_scene
+
+    ts = time_step_for_scene(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms)
+    return dataclasses.replace(cfg, params=cfg.params.replace(dt=float(ts.dt)),
+                               dt_rule="auto, resolved once for the sweep grid: " + ts.describe(),
+                               dt_limiting_effect=ts.limiting)
+
+
+def describe_sweep(cfg: SweepConfig, device: str | None = None, batch_size: int | None = None) -> str:
+    """One line, e.g. ``"quench, 5 temperatures x 2 M x 4 replicas = 40 points in 3 batches
+    (<= 64 replicas a batch, cpu)"``. The batch count uses ``batch_size`` (default: the
+    file's, else the default for ``device`` or the file's device when that can be seen)."""
+    nT, nM = len(cfg.temperatures), len(cfg.Ms)
+    head = (f"{cfg.scene}, {nT} temperature{'s' if nT != 1 else ''} x {nM} M x "
+            f"{cfg.replicas} replica{'s' if cfg.replicas != 1 else ''} = {cfg.n_points} "
+            f"point{'s' if cfg.n_points != 1 else ''}")
+    size = batch_size or cfg.batch_size
+    where = ""
+    if size is None:
+        try:
+            from warpvdw.engine.device import resolve_device
+
+            dev = resolve_device(device or cfg.device)
+            size = default_batch_size(cfg.params, dev)
+            where = f", default for {dev}"
+        except Exception:
+            return f"{head}; batches sized at run time on {device or cfg.device}"
+    n = len(plan_batches(cfg, size))
+    return f"{head} in {n} batch{'es' if n != 1 else ''} (<= {size} replicas a batch{where})"

@@ -1,0 +1,441 @@
+"""Sweeps: tile a temperature x M x replica grid into batches, run them (locally or one Dask
+task per batch), write one netCDF file per batch, resume, report, and open the result.
+
+A sweep directory holds::
+
+    DIR/sweep.yaml              copy of the sweep file that created the directory
+    DIR/manifest.json           the sweep's identity (hash), grid and every batch with its points
+    DIR/batches/<batch_id>.nc   one finished batch (written atomically; attribute complete = 1)
+    DIR/failures/<batch_id>.json  why a batch failed (traceback); removed once it succeeds
+    DIR/.lock                   held while ``warpvdw run`` works in the directory
+
+Tiling. Points that share an effect set (M = 0: capillary term off; M > 0: on) and the
+geometry (every point of a sweep shares it) go in the same batches; each batch is a block
+temperatures x Ms x replicas (a hyper-rectangle of the grid) of at most ``batch_size``
+replicas, and the blocks cover the grid exactly once. Replica k of a point always has seed
+``seed + k``, so results do not depend on the tiling.
+
+Batch id: hash of the batch's canonical parameters (scene, scene parameters including steps,
+dt, integrator and precision, its temperatures, Ms and replica range, package version) =
+the ``config_hash`` attribute that `warpvdw.scenes.runner.run_scene` writes. A batch counts as done
+when its file exists, opens, has ``complete = 1`` and its ``batch_id``, ``config_hash`` and
+``sweep_hash`` match: a rerun skips it. Files are renamed into place only once fully written,
+so a run killed at any moment loses at most the batches in flight.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from warpvdw.io import prepare_output_dir
+from warpvdw.problems import ConfigError
+from warpvdw.schema import config_hash
+from warpvdw.sweep.batch import _batch_task, _probe_device, record_failure
+from warpvdw.sweep.config import SweepConfig, load_sweep
+from warpvdw.sweep.directory import (
+    BATCHES_DIR,
+    FAILURES_DIR,
+    MANIFEST,
+    SWEEP_COPY,
+    SweepError,
+    _check_directory,
+    _locked,
+    _manifest_specs,
+    _new_manifest,
+    _recover_tiling,
+    _removed_if_unused,
+    _replica_outcomes,
+    _scan,
+    _write_json_atomic,
+    format_verdict_counts,
+)
+from warpvdw.sweep.plan import (
+    CPU_BATCH_REPLICAS,
+    batch_config,
+    default_batch_size,
+    describe_sweep,
+    plan_batches,
+    resolve_time_step,
+)
+from warpvdw.sweep.resources import (
+    memory_problems,
+    time_step_problems,
+)
+
+# --------------------------------------------------------------------------- tiling
+
+
+# --------------------------------------------------------------------------- one batch
+
+
+# --------------------------------------------------------------------------- directory
+
+
+# --------------------------------------------------------------------------- summary
+
+@dataclass
+class Summary:
+    """Outcome of `run_sweep`.
+
+    Attributes:
+        out_dir: the sweep directory.
+        description: the sweep's one-line description.
+        n_batches: batches of the sweep.
+        ran: ids of batches that finished in this run.
+        resumed: those of them that continued from a checkpoint of an earlier run.
+        skipped: ids of batches already finished before this run.
+        failed: id -> reason of batches that failed (in this run or before, not yet redone).
+        pending: ids of batches neither finished nor failed.
+        replica_counts: status -> number of replicas over finished batches.
+        unstable: unstable replicas, dicts with temperature, M, replica, failure_step,
+            failure_reason, batch_id.
+        elapsed_s: wall-clock seconds of the run.
+        notes: anything else the user should know.
+    """
+
+    out_dir: Path
+    description: str
+    n_batches: int
+    ran: list[str] = field(default_factory=list)
+    resumed: list[str] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+    pending: list[str] = field(default_factory=list)
+    replica_counts: dict[str, int] = field(default_factory=dict)
+    unstable: list[dict] = field(default_factory=list)
+    elapsed_s: float = 0.0
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """True when every batch finished and no replica went unstable."""
+        return not self.failed and not self.pending and not self.unstable
+
+    def report(self, max_lines: int = 20) -> str:
+        """Human-readable summary (the text `warpvdw run` prints)."""
+        L = [f"sweep {self.out_dir}: {self.description}",
+             f"  batches: {len(self.ran)} run now, {len(self.skipped)} already done, "
+             f"{len(self.failed)} failed, {len(self.pending)} pending, of {self.n_batches} "
+             f"({self.elapsed_s:.1f} s)"]
+        if self.resumed:
+            L.append(f"  resumed from checkpoints of an earlier run: {len(self.resumed)} of the "
+                     f"{len(self.ran)} batches run now")
+        c = self.replica_counts
+        L.append(f"  replicas in finished batches: {format_verdict_counts(c)}")
+        if self.ran and not c.get("ok", 0):
+            L.append("  no replica gave a liquid density that is a result: see status_reason "
+                     "in the batch files, or `warpvdw analyze`")
+        if self.unstable:
+            L.append(f"  unstable replicas ({len(self.unstable)}):")
+            for u in self.unstable[:max_lines]:
+                if "temperature" in u:
+                    L.append(f"    T={u['temperature']:g} M={u['M']:g} replica={u['replica']} "
+                             f"step {u['failure_step']}: {u['failure_reason']} "
+                             f"(batch {u['batch_id']})")
+                else:
+                    L.append(f"    batch {u['batch_id']}: {u['failure_reason']}")
+            if len(self.unstable) > max_lines:
+                L.append(f"    ... and {len(self.unstable) - max_lines} more")
+        if self.failed:
+            L.append(f"  failed batches ({len(self.failed)}; details in "
+                     f"{Path(self.out_dir) / FAILURES_DIR}/<id>.json; rerun to retry them):")
+            for bid, reason in list(self.failed.items())[:max_lines]:
+                L.append(f"    {bid}: {reason.splitlines()[0] if reason else '?'}")
+            if len(self.failed) > max_lines:
+                L.append(f"    ... and {len(self.failed) - max_lines} more")
+        if self.pending:
+            L.append(f"  pending batches: {', '.join(self.pending[:max_lines])}"
+                     + (" ..." if len(self.pending) > max_lines else ""))
+        L += [f"  note: {n}" for n in self.notes]
+        L.append("  result: " + ("ok" if self.ok else "NOT ok") +
+                 f"; open with warpvdw.open_sweep({str(self.out_dir)!r})")
+        if self.ran or self.skipped:
+            L.append(f"  next: warpvdw analyze {self.out_dir} --out {Path(self.out_dir) / 'report'}")
+        return "\n".join(L)
+
+
+# --------------------------------------------------------------------------- executors
+
+def _run_local(cfg, specs, out, device, progress) -> list[dict]:
+    from tqdm.auto import tqdm
+
+    results = []
+    bar = tqdm(total=len(specs), desc="batches", unit="batch", disable=not progress)
+    try:
+        for spec in specs:
+            bar.set_postfix_str(f"{spec.n_points} replicas, {spec.effects.count('+') + 1} effects")
+            res = _batch_task(cfg, spec, str(out), device=device, progress=progress)
+            results.append(res)
+            if res["state"] == "failed":
+                bar.write(f"batch {spec.batch_id} failed: {res['reason']}")
+            bar.update(1)
+    finally:
+        bar.close()
+    return results
+
+
+@contextlib.contextmanager
+def _dask_client(scheduler: str | None, workers: int | None, cluster_cfg, resources: dict | None):
+    """A distributed Client on an existing scheduler or on a LocalCluster we start (and stop)."""
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    try:
+        if scheduler is not None:
+            try:
+                client = Client(scheduler, timeout="30s")
+            except Exception as exc:
+                raise SweepError([f"scheduler: cannot connect to {scheduler!r} ({exc}); allowed: the "
+                                  "address of a running dask scheduler, e.g. tcp://host:8786"]) from None
+        else:
+            threads = cluster_cfg.threads_per_worker if cluster_cfg else 1
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=threads, processes=True,
+                                   dashboard_address=None, resources=resources)
+            client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def _workers_with(client, resource: str) -> int:
+    try:
+        info = client.scheduler_info(n_workers=-1)
+    except TypeError:  # older distributed
+        info = client.scheduler_info()
+    return sum(1 for w in info.get("workers", {}).values() if w.get("resources", {}).get(resource, 0) >= 1)
+
+
+def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus) -> list[dict]:
+    import uuid
+
+    from distributed import as_completed
+    from tqdm.auto import tqdm
+
+    token = uuid.uuid4().hex[:8]
+    futures = {}
+    for spec in specs:
+        fut = client.submit(_batch_task, cfg, spec, str(out), device, spread_gpus, False,
+                            key=f"warpvdw-batch-{spec.batch_id}-{token}", pure=False,
+                            resources=resources, retries=0)
+        futures[fut.key] = (fut, spec)
+    results = []
+    bar = tqdm(total=len(specs), desc="batches (dask)", unit="batch", disable=not progress)
+    try:
+        for fut in as_completed([f for f, _ in futures.values()]):
+            spec = futures[fut.key][1]
+            if fut.status == "finished":
+                res = fut.result()
+            else:  # the task itself died (worker lost, cancelled, ...)
+                exc = fut.exception()
+                tb = "".join(traceback.format_tb(fut.traceback())) if fut.traceback() else ""
+                res = record_failure(out, spec, f"{type(exc).__name__}: {exc}", tb, device)
+            if res["state"] == "failed":
+                bar.write(f"batch {spec.batch_id} failed: {res['reason']}")
+            results.append(res)
+            bar.update(1)
+    except BaseException:
+        client.cancel([f for f, _ in futures.values()])
+        raise
+    finally:
+        bar.close()
+    return results
+
+
+# --------------------------------------------------------------------------- run / status
+
+def run_problems(cfg: SweepConfig, device: str | None = None) -> list[str]:
+    """Why the sweep cannot run on ``device`` (default: its own), checked before anything is
+    created: a step at the stability edge, batches or series beyond the machine's memory."""
+    on_cpu = (device or cfg.device or "cpu") == "cpu"
+    replicas = cfg.batch_size or (CPU_BATCH_REPLICAS if on_cpu else 1)
+    problems = memory_problems(cfg.params, min(replicas, cfg.n_points))
+    if problems:   # the step check builds probe replicas: not of a size that does not fit
+        return problems
+    return time_step_problems(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms)
+
+
+def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | None = None,
+              workers: int | None = None, progress: bool = True) -> Summary:
+    """Run (or resume) a sweep into ``out_dir``.
+
+    Validates the file, refuses a directory holding another sweep, fixes the tiling on the
+    first run (recorded in ``manifest.json``; later runs reuse it whatever the device), skips
+    finished batches, runs the others and writes each file atomically. A batch that raises is
+    recorded in ``failures/<id>.json`` and the rest carry on.
+
+    Args:
+        sweep_path: YAML sweep file (`warpvdw.config.load_sweep`).
+        out_dir: sweep directory (created).
+        device: overrides the file's ``device`` (cpu, cuda, cuda:N; None: file, else auto).
+        scheduler: address of a running Dask scheduler: one task per batch there
+            (overrides ``cluster.scheduler``).
+        workers: start a local Dask cluster of this many worker processes (overrides
+            ``cluster.n_workers``). Neither, and no ``cluster:`` section: run here, in turn.
+        progress: tqdm bars for batches (and, run locally, steps).
+    Returns:
+        `Summary`; ``summary.ok`` is False when a batch failed or a replica went unstable.
+    Raises:
+        ConfigError: invalid sweep file; `SweepError` for a directory of another sweep, a
+            locked directory, an unreachable scheduler or a device that is not there.
+    """
+    t0 = time.monotonic()
+    cfg = load_sweep(sweep_path)
+    problems = run_problems(cfg, device)
+    if problems:
+        raise ConfigError(problems, str(sweep_path))
+    cfg = resolve_time_step(cfg)
+    out = Path(out_dir)
+    where = _Where.of(cfg, device, scheduler, workers)
+    if out.exists():
+        _check_directory(out, cfg)  # refuse before creating anything
+    # the device a local run (or a local cluster) will use: checked before anything is created
+    local_probe = None if where.remote else _probe_or_error(where.requested)
+    created = not out.exists()
+    prepare_output_dir(out)
+    with _removed_if_unused(out, created), _locked(out):
+        manifest = _check_directory(out, cfg)
+        notes = []
+        with contextlib.ExitStack() as stack:
+            client, probe, spread = _connect(stack, where, local_probe)
+            manifest, specs = _tiling(out, cfg, manifest, probe, notes)
+            description = describe_sweep(cfg, batch_size=manifest.get("batch_size"))
+            states = _scan(out, manifest)
+            todo = [st.spec for st in states if st.state != "finished"]
+            skipped = [st.spec.batch_id for st in states if st.state == "finished"]
+            _remove_stale_temporaries(out, todo)
+            results = _execute(cfg, todo, out, client, where, probe, spread, progress) if todo else []
+        final = _scan(out, manifest)
+        counts, unstable = _replica_outcomes(out, final)
+        ran = [r["batch_id"] for r in results if r["state"] == "finished"]
+        resumed = [r["batch_id"] for r in results if r["state"] == "finished" and r.get("resumed")]
+        return Summary(out_dir=out, description=description, n_batches=len(final), ran=ran,
+                       skipped=skipped, resumed=resumed,
+                       failed={st.spec.batch_id: st.reason for st in final if st.state == "failed"},
+                       pending=[st.spec.batch_id for st in final if st.state == "pending"],
+                       replica_counts=counts, unstable=unstable,
+                       elapsed_s=time.monotonic() - t0, notes=notes)
+
+
+@dataclass(frozen=True)
+class _Where:
+    """Where a sweep runs: here, a local Dask cluster of ``workers``, or a ``scheduler``."""
+
+    requested: str | None
+    scheduler: str | None
+    workers: int | None
+    cluster: object
+    gpu_resource: str
+
+    @classmethod
+    def of(cls, cfg: SweepConfig, device, scheduler, workers) -> "_Where":
+        if scheduler is not None and workers is not None:
+            raise SweepError(["--scheduler and --workers: give one (an existing cluster or a "
+                              "local one)"])
+        if workers is not None and workers < 1:
+            raise SweepError([f"--workers: got {workers}; allowed: >= 1"])
+        cl = cfg.cluster
+        if scheduler is None and workers is None and cl is not None:
+            scheduler, workers = cl.scheduler, cl.n_workers
+        return cls(requested=device if device is not None else cfg.device, scheduler=scheduler,
+                   workers=workers, cluster=cl,
+                   gpu_resource=cl.gpu_resource if cl is not None else "GPU")
+
+    @property
+    def dask(self) -> bool:
+        return self.scheduler is not None or self.workers is not None
+
+    @property
+    def remote(self) -> bool:
+        return self.scheduler is not None
+
+
+def _connect(stack, where: _Where, local_probe):
+    """(Dask client or None, the device probe, whether batches spread over the GPUs)."""
+    if where.dask and not where.remote:
+        probe = local_probe
+        cuda = probe["device"].startswith("cuda")
+        resources = {where.gpu_resource: 1} if cuda else None
+        client = stack.enter_context(_dask_client(None, where.workers, where.cluster, resources))
+        return client, probe, cuda and where.requested in (None, "cuda")
+    if where.remote:
+        client = stack.enter_context(_dask_client(where.scheduler, None, where.cluster, None))
+        try:
+            probe = client.submit(_probe_device, where.requested, pure=False).result()
+        except ValueError as exc:
+            raise SweepError([f"device (on the cluster's workers): {exc}"]) from None
+        return client, probe, False
+    return None, local_probe, False
+
+
+def _tiling(out: Path, cfg: SweepConfig, manifest, probe: dict, notes: list):
+    """(manifest, batch specs): the directory's tiling, or a new one (written) on its first run
+    (rebuilt to fit the batch files a lost manifest left)."""
+    if manifest is not None:
+        specs = _manifest_specs(manifest)
+        expect = {config_hash(batch_config(cfg, s.temperatures, s.Ms, s.replica_start,
+                                           s.replica_stop)) for s in specs}
+        if expect != {s.batch_id for s in specs}:
+            raise SweepError([f"{out / MANIFEST}: batch ids do not match their points (edited by "
+                              "hand, or another warpvdw version); use another --out directory"])
+        if cfg.batch_size and cfg.batch_size != manifest.get("batch_size"):
+            notes.append(f"batch_size {cfg.batch_size} ignored: this directory keeps the tiling "
+                         f"of its first run (batch_size {manifest.get('batch_size')})")
+        return manifest, specs
+    size = cfg.batch_size or default_batch_size(cfg.params, probe["device"],
+                                                probe.get("free_memory") or None)
+    recovered = _recover_tiling(out, cfg, size)   # a manifest lost, batches kept
+    if recovered is not None and recovered != size:
+        notes.append(f"{MANIFEST} was missing: rebuilt from {SWEEP_COPY} and the finished batch "
+                     f"files (their tiling: {recovered} replicas a batch)")
+    size = recovered or size
+    specs = plan_batches(cfg, size)
+    manifest = _new_manifest(cfg, specs, size, probe["device"])
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json_atomic(out / MANIFEST, manifest)
+    if not (out / SWEEP_COPY).exists():
+        tmp = out / f".{SWEEP_COPY}.tmp"
+        tmp.write_text(cfg.text)
+        os.replace(tmp, out / SWEEP_COPY)
+    return manifest, specs
+
+
+def _remove_stale_temporaries(out: Path, todo) -> None:
+    """Leftovers of batch writes that were killed."""
+    for spec in todo:
+        for tmp in (out / BATCHES_DIR).glob(f".{spec.batch_id}.nc.*.tmp"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+
+def _execute(cfg: SweepConfig, todo, out: Path, client, where: _Where, probe: dict, spread: bool,
+             progress: bool) -> list[dict]:
+    """Run the batches still to do, here or on the Dask cluster; their small summaries."""
+    if client is None:
+        return _run_local(cfg, todo, out, probe["device"], progress)
+    resources = {where.gpu_resource: 1} if probe["device"].startswith("cuda") else None
+    if resources and where.remote and _workers_with(client, where.gpu_resource) == 0:
+        raise SweepError([f"cluster: no worker offers the resource {where.gpu_resource!r}; start "
+                          f"workers with `dask worker ADDRESS --resources {where.gpu_resource}=1` "
+                          "(one per GPU), or set cluster.gpu_resource"])
+    return _run_dask(client, cfg, todo, out, where.requested, progress, resources, spread)
+
+
+def _probe_or_error(device):
+    try:
+        return _probe_device(device)
+    except ValueError as exc:
+        raise SweepError([str(exc)]) from None
+
+
+# --------------------------------------------------------------------------- open
+
+
