@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from warpvdw import __version__
+from warpvdw.engine.device import device_description
 from warpvdw.scenes.coexistence import STATUS_VALUES, VAPOUR_STATUS_VALUES
 
 UNITS = "reduced (a = 2, b = 0.5, k_b = 1, m = 1)"
@@ -173,8 +175,6 @@ def provenance(device: str, config: dict, started: _dt.datetime) -> dict:
     """Global attributes: package and Warp versions, git commit, config hash, device, times."""
     import warp as wp
 
-    from warpvdw import __version__
-    from warpvdw.engine.device import device_description
 
     return {
         "warpvdw_version": __version__,

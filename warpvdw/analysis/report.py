@@ -10,6 +10,7 @@ import os
 import numpy as np
 import xarray as xr
 
+from warpvdw.analysis import figures as F
 from warpvdw.analysis.critical import critical_point_fits
 from warpvdw.analysis.tables import (
     PROVENANCE_ATTRS,
@@ -218,8 +219,6 @@ def _write_derived(p: _Products, attrs: dict, out_dir: str, paths: dict) -> None
 
 
 def _write_figures(p: _Products, out_dir: str, paths: dict) -> dict[str, str]:
-    from warpvdw.analysis import figures as F
-
     figs = {"phase_diagram": os.path.join(out_dir, "phase_diagram.png")}
     fit = p.main_fit
     F.phase_diagram(p.table, fit=fit if (fit and fit.success) else None,

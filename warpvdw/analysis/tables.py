@@ -28,6 +28,7 @@ import warnings
 import numpy as np
 import xarray as xr
 
+from warpvdw import eos
 from warpvdw.scenes.coexistence import (
     STATUS_VALUES,
     VAPOUR_RESOLUTION,
@@ -61,22 +62,13 @@ PROVENANCE_ATTRS = ("warpvdw_version", "git_commit", "config_hash", "warp_versio
 # van der Waals reference (warpvdw.eos)
 # ----------------------------------------------------------------------------------------
 
-def _eos():
-    try:
-        from warpvdw import eos
-    except ImportError as exc:  # pragma: no cover - depends on the tree state
-        raise ImportError("warpvdw.analysis needs warpvdw.eos (coexistence, spinodal, "
-                          "critical_point)") from exc
-    return eos
-
-
 def exact_critical_point() -> tuple[float, float, float]:
     """Exact van der Waals critical point (T_c, rho_c, p_c) from ``warpvdw.eos``.
 
     For a = 2, b = 0.5, k_B = 1: T_c = 32/27 (reduced temperature), rho_c = 2/3 (mass
     density).
     """
-    Tc, rhoc, pc = _eos().critical_point()
+    Tc, rhoc, pc = eos.critical_point()
     return float(Tc), float(rhoc), float(pc)
 
 
@@ -114,7 +106,7 @@ def exact_binodal(T) -> tuple[np.ndarray, np.ndarray]:
     where T >= T_c.
     """
     def f(t):
-        c = _eos().coexistence(t)
+        c = eos.coexistence(t)
         return c.rho_gas, c.rho_liquid
     g, l = _apply_below_tc(f, T, 2)
     return g, l
@@ -123,7 +115,7 @@ def exact_binodal(T) -> tuple[np.ndarray, np.ndarray]:
 def exact_spinodal(T) -> tuple[np.ndarray, np.ndarray]:
     """Exact spinodal densities (rho_low, rho_high) at temperatures ``T`` (NaN for T >= T_c)."""
     def f(t):
-        lo, hi = _eos().spinodal(t)
+        lo, hi = eos.spinodal(t)
         return lo, hi
     lo, hi = _apply_below_tc(f, T, 2)
     return lo, hi

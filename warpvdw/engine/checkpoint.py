@@ -32,6 +32,9 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
+from warpvdw.engine.batch import Batch
+from warpvdw.engine.device import resolve_device
+from warpvdw.engine.physics import Effects, Physics
 from warpvdw.io import atomic_path
 
 FORMAT = "warpvdw-checkpoint"
@@ -103,10 +106,6 @@ def load_checkpoint(path, device: str | None = None):
     Returns:
         A `Batch` whose next `step` is the step the saved batch would have taken.
     """
-    from warpvdw.engine.batch import Batch
-    from warpvdw.engine.device import resolve_device
-    from warpvdw.engine.physics import Effects, Physics
-
     with np.load(path, allow_pickle=False) as data:
         meta = json.loads(str(data["meta"]))
         if meta.get("format") != FORMAT:

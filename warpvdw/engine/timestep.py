@@ -77,8 +77,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from warpvdw.engine.kernels import lucy
+from warpvdw.engine.neighbours import periodic_functions
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.terms import TERMS, StepState
+from warpvdw.eos import VanDerWaals
 
 #: Default safety factor: the recommended step is this fraction of the smallest calibrated
 #: bound (docs/stability.md: auto dt stable on the hard cases, 2 x auto dt caught).
@@ -179,7 +182,6 @@ def stable_time_step(physics: Physics, effects: Effects | None = None, *, rho_ma
     if effects is None:
         effects = Effects.from_physics(physics, [M_max])
     p = physics
-    d = p.dim
     osc, diff = OSCILLATORY[integrator], DISSIPATIVE[integrator]
     cal = CALIBRATION[integrator]
     scale = p.h_min_factor if effects.adaptive_h else 1.0
@@ -236,8 +238,6 @@ def _merge(steps: list[TimeStep]) -> TimeStep:
 def _conduction_bound_kernel(dim: int, scalar, grouped: bool, adaptive: bool):
     import warp as wp
 
-    from warpvdw.engine.kernels import lucy
-    from warpvdw.engine.neighbours import periodic_functions
 
     vec = wp.types.vector(dim, scalar)
     _, kernel_f = lucy(dim, scalar)
@@ -377,8 +377,6 @@ def time_step_for_batch(batch, safety: float = SAFETY, *, anticipate: bool = Tru
     steps = [stable_time_step(batch.physics, batch.effects, rho_max=s["rho_max"],
                               T_max=s["T_max"], **common)]
     if anticipate:
-        from warpvdw.eos import VanDerWaals
-
         p = batch.physics
         fluid = VanDerWaals(a=p.a, b=p.b, kb=p.kb)
         targets = np.unique(np.concatenate([batch.target_temperature[s["replicas"]],

@@ -71,6 +71,7 @@ from scipy.optimize import curve_fit
 from scipy.spatial import cKDTree
 
 from warpvdw.engine.kernels import lucy_normalisation
+from warpvdw.eos import VanDerWaals
 from warpvdw.scenes.measurement import Measurement
 from warpvdw.timeseries import averaging_window_start
 
@@ -536,8 +537,6 @@ def _window_start(params) -> int:
 def _phase_threshold(params, temperature: float) -> float:
     """Midpoint between the exact liquid density and the vapour the particles can represent
     (the scene's starting phases); NaN above T_c."""
-    from warpvdw.eos import VanDerWaals
-
     fluid = VanDerWaals()
     if not temperature < fluid.critical_temperature:
         return float("nan")
@@ -627,8 +626,6 @@ class SlabObserver:
         dens = "mass / volume"
         gunits = "reduced energy / length^(d-1)"
         pu = "reduced pressure (energy / volume)"
-        xattrs = dict(long_name="x position of the profile bin centre over the box length "
-                      "(slab centre of mass at 0.5)", units="1")
         half = "second half of the samples"
         out = {
             "density_profile": Measurement(prof, ("x_bin",), coords, dict(
@@ -688,7 +685,6 @@ class DropletObserver:
         a = _batch_arrays(batch)
         R = batch.n_replicas
         box = np.asarray(batch.box, float)
-        h = batch.physics.h
         row = np.full((R, 7), np.nan)
         for r in range(R):
             if not a["ok"][r]:

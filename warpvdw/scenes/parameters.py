@@ -30,7 +30,7 @@ import numpy as np
 
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.terms import SWITCHES, TERMS
-from warpvdw.problems import _Checker, _is_num, format_path
+from warpvdw.problems import ConfigError, _Checker, _is_num, format_path
 
 SCENES = ("quench", "slab", "droplet", "bubble")
 #: Scenes that start from two phases and need bulk regions of both.
@@ -114,8 +114,6 @@ class SceneParameters:
 
     def __post_init__(self) -> None:
         # the ranges live in warpvdw.config, shared with sweep-file validation
-        from warpvdw.problems import ConfigError
-        from warpvdw.scenes.parameters import scene_parameter_problems
 
         problems = scene_parameter_problems(dataclasses.asdict(self))
         if problems:

@@ -31,9 +31,12 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
+from warpvdw.analysis import figures as F
 from warpvdw.engine.device import resolve_device
 from warpvdw.engine.kernels import lucy
 from warpvdw.engine.neighbours import NeighbourGrid, periodic_functions
+from warpvdw.eos import DEFAULT_FLUID, coexistence, critical_point
+from warpvdw.scenes.histograms import device_density_histogram, histogram_edges
 
 __all__ = ["pixel_grid", "pixel_centres", "DensityRenderer", "render_density_field",
            "render_batch_density", "density_image", "histogram_on_phase_diagram",
@@ -298,8 +301,6 @@ def render_batch_density(batch, replicas=0, resolution=DEFAULT_RESOLUTION, *,
 # ----------------------------------------------------------------------------------------
 
 def _default_b() -> float:
-    from warpvdw.eos import DEFAULT_FLUID
-
     return float(DEFAULT_FLUID.b)
 
 
@@ -337,8 +338,6 @@ def density_image(field, box, path=None, vmin: float = 0.0, vmax: float | None =
     colour scale [vmin, vmax], default [0, 1/b] (the whole range a van der Waals density can
     take); ``time`` is appended to the title.
     """
-    from warpvdw.analysis import figures as F
-
     box = np.asarray(box, dtype=float).reshape(-1)
     vmax = 1.0 / _default_b() if vmax is None else vmax
     aspect = box[1] / box[0]
@@ -375,9 +374,6 @@ def histogram_on_phase_diagram(hist, centres, temperature, path=None, *, density
         ax: draw into this Axes instead of a new figure.
         T_range: (T_low, T_high) of the y axis; default from the temperatures and T_c.
     """
-    from warpvdw.analysis import figures as F
-    from warpvdw.eos import coexistence, critical_point
-
     hist = np.atleast_2d(np.asarray(hist, dtype=float))
     centres = np.asarray(centres, dtype=float).reshape(-1)
     Ts = np.atleast_1d(np.asarray(temperature, dtype=float)).reshape(-1)
@@ -449,8 +445,6 @@ def combined_frame(field, box, hist, centres, temperature, path=None, *, time=No
                    T_range=None, height=None, cmap: str = "viridis", dpi: int = 100):
     """One frame as the paper's figure 4: the particle-density distribution over the phase
     diagram (left) and the density field (right); returns the Figure."""
-    from warpvdw.analysis import figures as F
-
     box = np.asarray(box, dtype=float).reshape(-1)
     aspect = box[1] / box[0]
     field_w = 6.0
@@ -503,7 +497,6 @@ class FrameRecorder:
         physics = params.physics()
         self.b = physics.b
         self.density_floor = physics.density_floor(params.mass)
-        from warpvdw.scenes.histograms import histogram_edges
 
         self.edges = histogram_edges(params.histogram_bins, 1.0 / physics.b)
         self.centres = 0.5 * (self.edges[1:] + self.edges[:-1])
@@ -523,7 +516,6 @@ class FrameRecorder:
         if self.replica >= batch.n_replicas:
             raise ValueError(f"FrameRecorder replica {self.replica}: the batch has "
                              f"{batch.n_replicas} replica(s)")
-        from warpvdw.scenes.histograms import device_density_histogram
 
         if self._renderer is None:
             self._renderer = DensityRenderer.for_batch(batch, self.resolution)
@@ -556,8 +548,6 @@ class FrameRecorder:
 
     def _T_range(self, T: float):
         """A y range fixed for the whole run (frames of one animation share their axes)."""
-        from warpvdw.eos import critical_point
-
         Tc = critical_point()[0]
         lo = max(0.0, min(T, self.params.temperature) - 0.12 * Tc)
         return lo, max(1.08 * Tc, T + 0.3 * Tc * 1.08)

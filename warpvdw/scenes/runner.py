@@ -24,6 +24,7 @@ import numpy as np
 import xarray as xr
 
 from warpvdw.engine.batch import Batch
+from warpvdw.engine.checkpoint import load_checkpoint, save_checkpoint
 from warpvdw.engine.timestep import apply_time_step
 from warpvdw.io import atomic_path
 from warpvdw.scenes.coexistence import CoexistenceObserver, window_problems
@@ -68,8 +69,6 @@ class RunCheckpoint:
         return self.state_path.exists() and self.batch_path.exists()
 
     def save(self, batch, state: dict) -> None:
-        from warpvdw.engine.checkpoint import save_checkpoint
-
         self.path.parent.mkdir(parents=True, exist_ok=True)
         payload = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)  # fails before writing
         save_checkpoint(batch, self.batch_path)
@@ -82,8 +81,6 @@ class RunCheckpoint:
     def load(self, device):
         """(batch, loop state); DamagedCheckpoint when a file is missing, does not match its
         checksum or cannot be read."""
-        from warpvdw.engine.checkpoint import load_checkpoint
-
         try:
             sums = json.loads(self.sum_path.read_text())
             for p in (self.batch_path, self.state_path):

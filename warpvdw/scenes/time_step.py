@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from warpvdw.engine.batch import Batch
 from warpvdw.engine.timestep import SAFETY, TimeStep, time_step_for_batch
+from warpvdw.scenes.initial import initial_condition
+from warpvdw.scenes.parameters import needed_effects
 
 
 def time_step_for_scene(scene: str, params, temperatures=None, gradient_coefficients=None, *,
@@ -28,10 +31,6 @@ def time_step_for_scene(scene: str, params, temperatures=None, gradient_coeffici
         n_steps: planned run length (see `stable_time_step`); default
             params.equilibration_steps + params.steps.
     """
-    from warpvdw.engine.batch import Batch
-    from warpvdw.scenes.initial import initial_condition
-    from warpvdw.scenes.parameters import needed_effects
-
     temps = np.unique(np.atleast_1d(np.asarray(params.temperature if temperatures is None
                                                else temperatures, dtype=float)))
     Ms = np.atleast_1d(np.asarray(params.M if gradient_coefficients is None

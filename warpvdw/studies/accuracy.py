@@ -59,6 +59,17 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from warpvdw import __version__
+from warpvdw.analysis.report import format_estimate
+from warpvdw.engine.batch import Batch
+from warpvdw.engine.device import device_description, resolve_device
+from warpvdw.engine.physics import Effects, Physics
+from warpvdw.eos import coexistence
+from warpvdw.scenes.initial import initial_condition
+from warpvdw.scenes.parameters import SceneParameters
+from warpvdw.scenes.runner import run_scene
+from warpvdw.studies.bench import time_batch
+
 SLAB_TEMPERATURE = 0.8
 ENERGY_TEMPERATURE = 1.5
 ENERGY_DENSITY = 0.6
@@ -230,8 +241,6 @@ class _StepTimer:
         batch.step = self
 
     def __call__(self, n_steps: int = 1, callback=None) -> None:
-        from warpvdw.studies.bench import time_batch
-
         n = int(n_steps)
         if n <= 0:
             return
@@ -258,20 +267,12 @@ def _steps(t: float, dt: float) -> int:
 
 # ----------------------------------------------------------------------------- problem 1
 def energy_box(config: StudyConfig) -> np.ndarray:
-    from warpvdw.scenes.parameters import SceneParameters
-
     return SceneParameters(n_particles=config.energy_particles, mean_density=ENERGY_DENSITY,
                            aspect_ratio=1.0).box_lengths()
 
 
 def run_energy_setting(setting: Setting, config: StudyConfig, device: str) -> dict:
     """Problem 1 for one setting: per-replica energy errors and the timed cost."""
-    from warpvdw.engine.batch import Batch
-    from warpvdw.engine.physics import Effects, Physics
-    from warpvdw.scenes.initial import initial_condition
-    from warpvdw.scenes.parameters import SceneParameters
-    from warpvdw.studies.bench import time_batch
-
     R = config.energy_replicas
     box = energy_box(config)
     n = int(round(config.energy_particles / setting.mass))
@@ -313,9 +314,6 @@ def run_energy_setting(setting: Setting, config: StudyConfig, device: str) -> di
 def slab_particles(config: StudyConfig, setting: Setting, vapour_floor_factor: float = 1.1) -> int:
     """Particles per replica of the slab: the exact liquid in 40 % of the box, the vapour at
     max(rho_g, vapour_floor_factor x floor) elsewhere (what `warpvdw.scenes` starts from)."""
-    from warpvdw.engine.physics import Physics
-    from warpvdw.eos import coexistence
-
     coex = coexistence(SLAB_TEMPERATURE)
     floor = Physics(h=setting.h, H=setting.H).density_floor(setting.mass)
     rho_g = max(coex.rho_gas, vapour_floor_factor * floor)
@@ -325,10 +323,6 @@ def slab_particles(config: StudyConfig, setting: Setting, vapour_floor_factor: f
 
 def run_slab_setting(setting: Setting, config: StudyConfig, device: str) -> dict:
     """Problems 2 and 3 for one setting: one `run_scene("slab")` batch."""
-    from warpvdw.engine.physics import Physics
-    from warpvdw.scenes.parameters import SceneParameters
-    from warpvdw.scenes.runner import run_scene
-
     dt = setting.dt
     every = _steps(config.slab_production_time / config.slab_samples, dt)
     params = SceneParameters(
@@ -412,8 +406,6 @@ def _cost_columns(res: dict) -> dict:
 def metric_rows(energy: list[dict], slab: list[dict]) -> list[dict]:
     """The long table: one row per (setting, metric) with value, reference, error, its
     standard error, the cost columns and whether the row is on its metric's Pareto front."""
-    from warpvdw.eos import coexistence
-
     coex = coexistence(SLAB_TEMPERATURE)
     rows = []
     for res in energy:
@@ -532,8 +524,6 @@ def write_csv(rows: list[dict], path) -> None:
 
 
 def _fmt(x, sem=None, digits=3) -> str:
-    from warpvdw.analysis.report import format_estimate
-
     return format_estimate(x, sem, digits, missing="—")
 
 
@@ -557,8 +547,6 @@ def metric_table(rows: list[dict], metric: str) -> str:
 
 
 def slab_table(slab: list[dict]) -> str:
-    from warpvdw.eos import coexistence
-
     coex = coexistence(SLAB_TEMPERATURE)
     lines = [f"Exact binodal at T = {SLAB_TEMPERATURE}: rho_l = {coex.rho_liquid:.4f}, "
              f"rho_g = {coex.rho_gas:.4f}. Mean ± standard error over replicas.", "",
@@ -751,8 +739,6 @@ def run_accuracy_study(out_dir, device: str | None = None, quick: bool = False,
     """
     import warp as wp
 
-    from warpvdw import __version__
-    from warpvdw.engine.device import device_description, resolve_device
 
     log = log or (lambda text: print(text, flush=True))
     cfg = config or (quick_config() if quick else full_config())
@@ -822,7 +808,6 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true",
                         help="the CPU-sized grid (about 1-2 minutes) instead of the GPU-sized one")
     args = parser.parse_args(argv)
-    from warpvdw.engine.device import device_description, resolve_device
 
     words = argv if argv is not None else sys.argv[1:]
     cmd = "python -m warpvdw.studies.accuracy " + " ".join(shlex.quote(a) for a in words)

@@ -20,6 +20,13 @@ import time
 
 import numpy as np
 
+from warpvdw.engine.batch import Batch
+from warpvdw.engine.device import device_description, resolve_device
+from warpvdw.engine.physics import Effects, Physics
+from warpvdw.scenes.initial import _lattice
+from warpvdw.scenes.parameters import SceneParameters
+from warpvdw.studies.baseline import NumpyReplica
+
 EFFECT_SETS = {
     # name: (Effects overrides, Physics overrides)
     "full": (dict(cohesion=True, capillary=True, viscosity=True, conduction=True, thermostat=True),
@@ -36,11 +43,6 @@ def build_batch(n_replicas: int, n_particles: int, effect_set: str, integrator: 
                 H_over_h: float = 2.0, mean_density: float = 0.6):
     """A benchmark batch (see the module docstring); ``H_over_h`` and ``mean_density`` set the
     neighbour count (about pi H^2 rho within H in 2D)."""
-    from warpvdw.engine.batch import Batch
-    from warpvdw.engine.physics import Effects, Physics
-    from warpvdw.scenes.initial import _lattice
-    from warpvdw.scenes.parameters import SceneParameters
-
     eff_over, phys_over = EFFECT_SETS[effect_set]
     params = SceneParameters(n_particles=n_particles, mean_density=mean_density, aspect_ratio=1.0,
                              H=2.5 * H_over_h)
@@ -94,8 +96,6 @@ def profile_batch(batch, steps: int) -> dict[str, float]:
 
 def time_baseline(batch, steps: int = 2) -> float:
     """Seconds per step of the NumPy/cKDTree baseline on the batch's replicas (looped)."""
-    from warpvdw.studies.baseline import NumpyReplica
-
     s = batch.state()
     reps = []
     for r in range(batch.n_replicas):
@@ -156,7 +156,6 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="append JSON lines here")
     args = parser.parse_args(argv)
 
-    from warpvdw.engine.device import device_description, resolve_device
 
     device = resolve_device(args.device)
     cmd = "python -m warpvdw.studies.bench " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))

@@ -40,8 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
+from warpvdw import __version__
+from warpvdw.analysis.report import format_estimate
+from warpvdw.engine.device import device_description, resolve_device
 from warpvdw.eos import coexistence
+from warpvdw.io import write_dataset_atomic
 from warpvdw.scenes.parameters import SceneParameters
+from warpvdw.scenes.runner import run_scene
 
 T_VALIDATE = 0.8
 LIQUID_TOLERANCE = 0.03
@@ -207,8 +212,6 @@ def summarize_droplet(ds, gamma_slab: dict) -> dict:
 # ----------------------------------------------------------------------------- report
 def _fmt(d, digits=4) -> str:
     """A {"mean", "se"} dict or a number as 'mean ± se'."""
-    from warpvdw.analysis.report import format_estimate
-
     if isinstance(d, dict):
         return format_estimate(d.get("mean", math.nan), d.get("se", math.nan), digits, "nan")
     return format_estimate(d, None, digits, "nan")
@@ -298,10 +301,6 @@ def run_validation(out_dir, device: str | None = None, quick: bool = False,
     (``<case>.nc``) to ``out_dir``; return the result dict (see the module docstring)."""
     import warp as wp
 
-    from warpvdw import __version__
-    from warpvdw.engine.device import device_description, resolve_device
-    from warpvdw.io import write_dataset_atomic
-    from warpvdw.scenes.runner import run_scene
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from warpvdw.engine.device import resolve_device
+from warpvdw.io import write_dataset_atomic
 from warpvdw.scenes import runner as _runner
 from warpvdw.schema import ATTRS
 from warpvdw.sweep.config import SweepConfig
@@ -36,8 +38,6 @@ def run_batch(cfg: SweepConfig, spec: BatchSpec, out_dir, device: str | None = N
         small summary: ``{"batch_id", "state": "finished", "seconds", "n_points",
         "counts": {status: n}, "device", "host"}``. Exceptions propagate (see `_batch_task`).
     """
-    from warpvdw.io import write_dataset_atomic
-
     t0 = time.monotonic()
     params = batch_parameters(cfg, spec)
     config = batch_config(cfg, spec.temperatures, spec.Ms, spec.replica_start, spec.replica_stop)
@@ -117,8 +117,6 @@ def _batch_task(cfg: SweepConfig, spec: BatchSpec, out_dir: str, device: str | N
 
 def _probe_device(device: str | None) -> dict:
     """Resolve a device where this runs (a Dask worker): name, free memory [bytes], host."""
-    from warpvdw.engine.device import resolve_device
-
     dev = resolve_device(device)
     free = 0
     if dev.startswith("cuda"):

@@ -55,6 +55,7 @@ from pydantic import (
     create_model,
 )
 
+from warpvdw import __version__
 from warpvdw.problems import ConfigError, _Checker, _short, format_path
 from warpvdw.scenes.coexistence import window_problems
 from warpvdw.scenes.geometry import bulk_geometry_problems, resolve_geometry
@@ -65,6 +66,7 @@ from warpvdw.scenes.parameters import (
     _check_scene_values,
     scene_parameter_problems,
 )
+from warpvdw.schema import config_hash
 
 #: Keys of `SceneParameters` that a sweep sets at the top level (not under ``scene:``).
 RUN_KEYS = ("equilibration_steps", "steps", "sample_every", "integrator", "dt", "precision",
@@ -445,8 +447,6 @@ class SweepConfig:
     def identity(self) -> dict:
         """What makes two sweeps the same sweep: scene, parameters, grid, package version.
         Execution settings (device, batch_size, checkpoint_every, cluster) are not part of it."""
-        from warpvdw import __version__
-
         return {"format": 1, "scene": self.scene, "parameters": self.parameter_dict(),
                 "temperatures": list(self.temperatures), "M": list(self.Ms),
                 "replicas": self.replicas, "warpvdw_version": __version__}
@@ -454,8 +454,6 @@ class SweepConfig:
     @property
     def sweep_hash(self) -> str:
         """Hash (16 hex digits) of `identity`: the id of the sweep a directory holds."""
-        from warpvdw.schema import config_hash
-
         return config_hash(self.identity())
 
 def _merged_scene_values(given: dict) -> dict:

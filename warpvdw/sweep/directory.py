@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from warpvdw import __version__
 from warpvdw.problems import ConfigError
 from warpvdw.scenes.coexistence import STATUS_VALUES
 from warpvdw.sweep.config import SweepConfig, parse_sweep
@@ -181,8 +182,6 @@ def _locked(out: Path):
 
 
 def _new_manifest(cfg: SweepConfig, specs: list[BatchSpec], batch_size: int, device: str) -> dict:
-    from warpvdw import __version__
-
     return {
         "format": MANIFEST_FORMAT,
         "sweep_hash": cfg.sweep_hash,

@@ -7,6 +7,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from warpvdw.engine.device import resolve_device
+from warpvdw.scenes.parameters import needed_effects
+from warpvdw.scenes.time_step import time_step_for_scene
 from warpvdw.schema import config_hash
 from warpvdw.sweep.config import SweepConfig
 from warpvdw.sweep.resources import BYTES_PER_PARTICLE
@@ -117,8 +120,6 @@ def _block_shape(nT: int, nM: int, nR: int, size: int) -> tuple[int, int, int]:
 
 def effect_groups(cfg: SweepConfig) -> list[tuple[str, tuple[float, ...]]]:
     """[(effects label, Ms)] in ascending M: the Ms sharing one compiled effect set."""
-    from warpvdw.scenes.parameters import needed_effects
-
     groups: dict[str, list[float]] = {}
     for M in cfg.Ms:
         groups.setdefault(needed_effects(cfg.scene, cfg.params, [M]).label(), []).append(M)
@@ -161,7 +162,6 @@ def resolve_time_step(cfg: SweepConfig) -> SweepConfig:
     a replica's step never depends on its batch); a fixed dt is returned unchanged."""
     if cfg.params.dt != "auto":
         return cfg
-    from warpvdw.scenes.time_step import time_step_for_scene
 
     ts = time_step_for_scene(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms)
     return dataclasses.replace(cfg, params=cfg.params.replace(dt=float(ts.dt)),
@@ -181,8 +181,6 @@ def describe_sweep(cfg: SweepConfig, device: str | None = None, batch_size: int 
     where = ""
     if size is None:
         try:
-            from warpvdw.engine.device import resolve_device
-
             dev = resolve_device(device or cfg.device)
             size = default_batch_size(cfg.params, dev)
             where = f", default for {dev}"

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import os
 
+from warpvdw.scenes.time_step import time_step_for_scene
+
 #: Conservative device memory per particle (bytes): every array of a batch, the hash grid and
 #: the RK4 stages.
 BYTES_PER_PARTICLE = {"float32": 1024, "float64": 2048}
@@ -70,7 +72,6 @@ def time_step_problems(scene: str, params, temperatures, gradient_coefficients) 
     active effect for this grid: every replica would blow up and be frozen), if it cannot."""
     if params.dt == "auto":
         return []
-    from warpvdw.scenes.time_step import time_step_for_scene
 
     ts = time_step_for_scene(scene, params, temperatures, gradient_coefficients)
     effect, edge = min(ts.bounds.items(), key=lambda kv: kv[1])

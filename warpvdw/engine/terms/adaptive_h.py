@@ -13,6 +13,8 @@ import functools
 
 import warp as wp
 
+from warpvdw.engine.kernels import lucy
+from warpvdw.engine.neighbours import periodic_functions, query_function
 from warpvdw.engine.terms.base import Coefficient, Term
 
 TERM = Term(
@@ -47,9 +49,6 @@ def kernels(dim: int, scalar, mode: str):
     """``(pilot_density, adaptive_length)``: the log pilot density of every particle (fixed
     h0; the replica's mean of it is taken by a deterministic reduction in between), then
     h_i from it."""
-    from warpvdw.engine.kernels import lucy
-    from warpvdw.engine.neighbours import periodic_functions, query_function
-
     vec = wp.types.vector(dim, scalar)
     kernel_w, _ = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)

@@ -13,7 +13,9 @@ import functools
 
 import warp as wp
 
+from warpvdw.engine.kernels import lucy
 from warpvdw.engine.terms.base import Coefficient, Term
+from warpvdw.engine.terms.repulsion import funcs as repulsion_funcs
 
 TERM = Term(
     name="cohesion",
@@ -30,9 +32,6 @@ def funcs(dim: int, scalar, stress_t, tensor: bool):
     dist, H, d, v_ij)`` and ``fused_rates(a, grad_sum, work)`` (the force summed in the
     density pass), ``temperature(u, rhobar, a, kb)``, ``pressure(a, rhobar)`` (the isotropic
     A^H or P^H) and ``pair(acc, du, m_j, B, v_ij, grad_W)`` (the tensor-path pair force)."""
-    from warpvdw.engine.kernels import lucy
-    from warpvdw.engine.terms.repulsion import funcs as repulsion_funcs
-
     vec = wp.types.vector(dim, scalar)
     kernel_w, kernel_f = lucy(dim, scalar)
     pair_work = repulsion_funcs(dim, scalar, stress_t, tensor)[2]
