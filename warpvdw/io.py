@@ -2,6 +2,7 @@
 final name only when complete."""
 
 import contextlib
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -60,6 +61,18 @@ def atomic_path(path):
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
+
+
+def write_text_atomic(path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` via `atomic_path`."""
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(text, encoding="utf-8")
+    return Path(path)
+
+
+def write_json_atomic(path, obj) -> Path:
+    """Write ``obj`` as indented JSON to ``path`` via `atomic_path` (non-JSON values as str)."""
+    return write_text_atomic(path, json.dumps(obj, indent=1, default=str))
 
 
 def write_dataset_atomic(ds: xr.Dataset, path) -> Path:

@@ -7,11 +7,11 @@ set): lengths in the units of b^(1/d), time in the matching unit, densities are 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 
+from warpvdw.engine.kernels import lucy_normalisation
 from warpvdw.engine.terms import SWITCHES, TERMS
 from warpvdw.engine.terms.base import Coefficient
 
@@ -68,7 +68,7 @@ class Physics:
     @property
     def kernel_normalisation(self) -> float:
         """C_d of the Lucy kernel, W(0, h) = C_d / h^d."""
-        return 5.0 / math.pi if self.dim == 2 else 105.0 / (16.0 * math.pi)
+        return lucy_normalisation(self.dim)
 
     def density_floor(self, mass: float = 1.0) -> float:
         """Lowest density a particle can have with fixed h: its own weight m W(0, h)."""

@@ -12,13 +12,12 @@ from pathlib import Path
 import numpy as np
 
 from warpvdw.engine.device import resolve_device
-from warpvdw.io import write_dataset_atomic
+from warpvdw.io import write_dataset_atomic, write_json_atomic
 from warpvdw.scenes import runner as _runner
 from warpvdw.schema import ATTRS
 from warpvdw.sweep.config import SweepConfig
 from warpvdw.sweep.directory import (
     _verdict_counts,
-    _write_json_atomic,
     batch_path,
     failure_path,
 )
@@ -81,7 +80,7 @@ def record_failure(out_dir, spec: BatchSpec, error: str, tb: str, device=None) -
     info = {"batch_id": spec.batch_id, "reason": error, "traceback": tb,
             "time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "host": socket.gethostname(), "device": device, "batch": spec.to_json()}
-    _write_json_atomic(failure_path(out_dir, spec.batch_id), info)
+    write_json_atomic(failure_path(out_dir, spec.batch_id), info)
     return {"batch_id": spec.batch_id, "state": "failed", "reason": error}
 
 

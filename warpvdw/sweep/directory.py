@@ -86,16 +86,6 @@ def is_complete(path, batch_id: str, sweep_hash: str | None = None) -> bool:
     return bool(ok)
 
 
-def _write_json_atomic(path: Path, obj) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w") as f:
-        json.dump(obj, f, indent=1, sort_keys=False, default=str)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def _read_manifest(out: Path) -> dict | None:
     p = out / MANIFEST
     if not p.exists():

@@ -75,6 +75,11 @@ def batch_config(cfg: SweepConfig, temperatures, Ms, replica_start: int, replica
             "warpvdw_version": ident["warpvdw_version"]}
 
 
+def batch_id(cfg: SweepConfig, temperatures, Ms, replica_start: int, replica_stop: int) -> str:
+    """The id of a batch: `warpvdw.schema.config_hash` of its `batch_config` (its file name)."""
+    return config_hash(batch_config(cfg, temperatures, Ms, replica_start, replica_stop))
+
+
 def default_batch_size(params, device: str, free_memory: int | None = None) -> int:
     """Most replicas per batch when the sweep file gives no ``batch_size``.
 
@@ -144,7 +149,7 @@ def plan_batches(cfg: SweepConfig, batch_size: int) -> list[BatchSpec]:
                 for r0 in range(0, cfg.replicas, bR):
                     r1 = min(cfg.replicas, r0 + bR)
                     T_blk, M_blk = tuple(temps[i:i + bT]), tuple(Ms[j:j + bM])
-                    bid = config_hash(batch_config(cfg, T_blk, M_blk, r0, r1))
+                    bid = batch_id(cfg, T_blk, M_blk, r0, r1)
                     specs.append(BatchSpec(bid, label, T_blk, M_blk, r0, r1))
     return specs
 

@@ -26,15 +26,13 @@ so a run killed at any moment loses at most the batches in flight.
 from __future__ import annotations
 
 import contextlib
-import os
 import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from warpvdw.io import prepare_output_dir
+from warpvdw.io import prepare_output_dir, write_json_atomic, write_text_atomic
 from warpvdw.problems import ConfigError
-from warpvdw.schema import config_hash
 from warpvdw.sweep.batch import _batch_task, _probe_device, record_failure
 from warpvdw.sweep.config import SweepConfig, load_sweep
 from warpvdw.sweep.directory import (
@@ -51,12 +49,11 @@ from warpvdw.sweep.directory import (
     _removed_if_unused,
     _replica_outcomes,
     _scan,
-    _write_json_atomic,
     format_verdict_counts,
 )
 from warpvdw.sweep.plan import (
     CPU_BATCH_REPLICAS,
-    batch_config,
+    batch_id,
     default_batch_size,
     describe_sweep,
     plan_batches,
@@ -381,8 +378,8 @@ def _tiling(out: Path, cfg: SweepConfig, manifest, probe: dict, notes: list):
     (rebuilt to fit the batch files a lost manifest left)."""
     if manifest is not None:
         specs = _manifest_specs(manifest)
-        expect = {config_hash(batch_config(cfg, s.temperatures, s.Ms, s.replica_start,
-                                           s.replica_stop)) for s in specs}
+        expect = {batch_id(cfg, s.temperatures, s.Ms, s.replica_start, s.replica_stop)
+                  for s in specs}
         if expect != {s.batch_id for s in specs}:
             raise SweepError([f"{out / MANIFEST}: batch ids do not match their points (edited by "
                               "hand, or another warpvdw version); use another --out directory"])
@@ -400,11 +397,9 @@ def _tiling(out: Path, cfg: SweepConfig, manifest, probe: dict, notes: list):
     specs = plan_batches(cfg, size)
     manifest = _new_manifest(cfg, specs, size, probe["device"])
     out.mkdir(parents=True, exist_ok=True)
-    _write_json_atomic(out / MANIFEST, manifest)
+    write_json_atomic(out / MANIFEST, manifest)
     if not (out / SWEEP_COPY).exists():
-        tmp = out / f".{SWEEP_COPY}.tmp"
-        tmp.write_text(cfg.text)
-        os.replace(tmp, out / SWEEP_COPY)
+        write_text_atomic(out / SWEEP_COPY, cfg.text)
     return manifest, specs
 
 

@@ -16,15 +16,15 @@ them; `Effects`, the parameter checks, the supports and the time-step rule are d
 """
 
 from warpvdw.engine.terms import (
-                                  adaptive_h,
-                                  anti_clumping,
-                                  artificial_viscosity,
-                                  capillary,
-                                  cohesion,
-                                  conduction,
-                                  repulsion,
-                                  thermostat,
-                                  viscosity,
+    adaptive_h,
+    anti_clumping,
+    artificial_viscosity,
+    capillary,
+    cohesion,
+    conduction,
+    repulsion,
+    thermostat,
+    viscosity,
 )
 from warpvdw.engine.terms.base import Coefficient, StepState, Term
 
