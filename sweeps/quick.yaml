@@ -15,7 +15,7 @@
 # mass 1 and h = 2.5 a vapour particle has no neighbours (the density floor
 # m W(0, h) = 0.25 is above every vapour density here), so the vapour
 # condenses and its density is reported as not resolved (vapour_status
-# floor_limited), never as a number. sweeps/coexistence_slab.yaml resolves it
+# floor_limited), never as a number. sweeps/phase_diagram.yaml resolves it
 # (GPU-sized). With both branches missing the critical point is refused,
 # with the reason.
 #

@@ -213,7 +213,8 @@ def test_validate_scene_parameters():
     assert isinstance(info.value, ValueError)  # what `warpvdw scene` catches
 
 
-@pytest.mark.parametrize("name", ["quick.yaml", "phase_diagram.yaml", "gradient_M.yaml"])
+@pytest.mark.parametrize("name", ["quick.yaml", "phase_diagram.yaml", "quench.yaml",
+                                  "gradient_M.yaml"])
 def test_shipped_sweeps_validate(name):
     cfg = load_sweep(REPO / "sweeps" / name)
     assert cfg.text.startswith("#")
@@ -224,8 +225,12 @@ def test_shipped_sweeps_validate(name):
     if name == "gradient_M.yaml":
         assert cfg.scene == "slab" and cfg.temperatures == (0.8,) and cfg.Ms == (1.0, 8.0, 21.0)
     if name == "phase_diagram.yaml":
-        assert len(cfg.temperatures) >= 10 and cfg.replicas >= 16 and len(cfg.Ms) >= 2
+        assert cfg.scene == "slab" and len(cfg.temperatures) >= 10 and len(cfg.Ms) >= 2
         assert min(cfg.temperatures) == 0.5 and max(cfg.temperatures) == 1.15
+        assert bulk_geometry_problems(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms) == []
+        assert window_size(cfg.params) >= MIN_WINDOW_SAMPLES
+    if name == "quench.yaml":
+        assert cfg.scene == "quench" and cfg.params.n_particles <= 500
 
 
 def test_cli_validate(tmp_path, capsys):

@@ -6,7 +6,8 @@
 # Each sweep runs with `warpvdw run ... --device cuda` into /tmp/runs/<name> (resumable: a
 # sweep cut at the budget continues from its checkpoints when the script is run again) and
 # is analysed with `warpvdw analyze`. Wall times go to /tmp/runs/timing.txt, one line per
-# segment. Reports, batch files and logs are copied under $OUT/runs/ at the end.
+# segment. At the end, reports, manifests and logs are packed into
+# $OUT/runs/reports_logs.tar.gz and the batch files into $OUT/runs/batches.tar.gz.
 # Warp and the other wheels must be staged first (../shared/gpu/README.md).
 set -u
 budget=$1; shift
@@ -32,9 +33,7 @@ for f in "$@"; do
     grep -v "^[a-z_]*: /tmp" "/tmp/runs/$name.analyze.log" | tail -14
   fi
 done
-cp /tmp/runs/*.txt /tmp/runs/*.log "$OUT/runs/" 2>/dev/null
-for d in /tmp/runs/*/; do
-  n=$(basename "$d"); mkdir -p "$OUT/runs/$n"
-  cp -r "$d/report" "$d/batches" "$d/manifest.json" "$OUT/runs/$n/" 2>/dev/null
-done
+# Two archives, not a tree: the device tool brings back only so many files and folder levels.
+(cd /tmp/runs && tar czf "$OUT/runs/reports_logs.tar.gz" ./*.txt ./*.log ./*/report ./*/manifest.json \
+  && tar czf "$OUT/runs/batches.tar.gz" ./*/batches) 2>/dev/null
 echo "total $(( $(date +%s) - start )) s"

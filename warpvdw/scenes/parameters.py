@@ -113,8 +113,7 @@ class SceneParameters:
     effects: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        # the ranges live in warpvdw.config, shared with sweep-file validation
-
+        # scene_parameter_problems (below) holds the ranges, shared with the sweep files
         problems = scene_parameter_problems(dataclasses.asdict(self))
         if problems:
             raise ConfigError(problems, "scene parameters")
