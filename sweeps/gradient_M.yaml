@@ -6,6 +6,11 @@
 #   warpvdw run sweeps/gradient_M.yaml --out runs/gradient_M
 #   warpvdw analyze runs/gradient_M --out runs/gradient_M/report   # interface.csv, interface_width.png
 #
+# Cost: 24 replicas of 1600 particles for 10200 steps; on one core of this
+# project's CPU it had not finished after 38 min (2026-12-15), so run it on a
+# GPU (`--device cuda`; not yet measured there). Its dt = 0.05 is 1.16x the
+# recommended acoustic step (inside the calibrated edge); it warns at start.
+#
 # Units are reduced: a = 2, b = 0.5, k_b = 1: T_c = 32/27 ~ 1.185.
 
 description: slab interface width and surface tension vs M at T = 0.8
