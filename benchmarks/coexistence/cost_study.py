@@ -7,9 +7,11 @@
 Each RUN_DIR is a finished sweep directory (`warpvdw run`) and WALL_SECONDS the wall time of
 its whole run (every sample, measurement and file included). For every run and two run
 lengths, the full run and the same run stopped after half its production (its verdicts
-re-taken with `warpvdw.scenes.coexistence.judge_samples` on the second half of its own samples), it
-writes per temperature and M: the liquid and vapour densities of the trusted replicas, their
-relative errors against the exact binodal, the verdict counts, and the GPU seconds per state
+re-taken with `warpvdw.scenes.coexistence.judge_samples` on the second half of its own
+samples), it writes per temperature and M what `warpvdw analyze` would report for that
+length (`warpvdw.analysis.tables.coexistence_table`): the liquid and vapour densities of the
+trusted replicas with their quoted errors, their relative errors against the exact binodal,
+the verdict counts, and the GPU seconds per state
 point (the run's wall time over its (T, M) points, scaled by the steps of the shorter run).
 Files: ``cost.csv`` (one row per run, length, T, M), ``cost.md`` (the table) and
 ``cost.png`` (error against seconds per state point, one panel per phase).
@@ -19,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 from pathlib import Path
@@ -32,7 +33,7 @@ except ImportError:  # pragma: no cover
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from warpvdw.scenes.coexistence import judge_samples  # noqa: E402
-from warpvdw.eos import VanDerWaals  # noqa: E402
+from warpvdw.analysis.tables import coexistence_table  # noqa: E402
 from warpvdw.sweep.open import open_sweep  # noqa: E402
 
 
@@ -41,10 +42,36 @@ def run_parameters(run_dir: Path) -> dict:
     return json.loads((run_dir / "manifest.json").read_text())["identity"]["parameters"]
 
 
+def rejudged(ds, floor: float, h: float, stop: int):
+    """``ds`` with its verdicts and bulk densities re-taken by `judge_samples` on the
+    production stopped at sample ``stop`` (unstable replicas stay unstable)."""
+    keys = ("status", "vapour_status", "rho_liquid", "rho_liquid_err", "rho_gas", "rho_gas_err")
+    samples = ds.phase_samples.transpose("temperature", "M", "replica", "time",
+                                         "phase_quantity").values
+    nT, nM = samples.shape[:2]
+    out = {k: [[None] * nM for _ in range(nT)] for k in keys}
+    for i in range(nT):
+        for j in range(nM):
+            v = judge_samples(samples[i, j], floor, h, stop=stop)
+            for k in keys:
+                out[k][i][j] = np.asarray(v[k])
+    dims = ("temperature", "M", "replica")
+    new = ds.copy()
+    unstable = (ds.status.transpose(*dims) == "unstable").values
+    for k in keys:
+        a = np.array(out[k], dtype=object if "status" in k else float)
+        if "status" in k:
+            a[unstable] = "unstable"
+        else:
+            a[unstable] = np.nan
+        new[k] = (dims, a.astype(str) if "status" in k else a)
+    return new
+
+
 def study_rows(run_dir: Path, wall_s: float) -> list[dict]:
-    """One row per (length, T, M) of one sweep directory."""
+    """One row per (length, T, M) of one sweep directory, from `coexistence_table` of the
+    re-judged dataset (the same means, errors and verdict counts as the report's)."""
     ds = open_sweep(run_dir).load()
-    fluid = VanDerWaals()
     floor = float(ds["density_floor"])
     cfg = run_parameters(run_dir)
     h = float(cfg["h"])
@@ -55,29 +82,17 @@ def study_rows(run_dir: Path, wall_s: float) -> list[dict]:
     for length, stop in (("full", n_samples), ("half", (n_samples - 1) // 2 + 1)):
         prod = (stop - 1) * every
         seconds = wall_s * (eq + prod) / (eq + steps) / n_points
-        for T in ds.temperature.values:
-            exact = fluid.coexistence(float(T)) if T < fluid.critical_temperature else None
-            for M in ds.M.values:
-                samples = ds.phase_samples.sel(temperature=T, M=M).values     # (R, S, Q)
-                v = judge_samples(samples, floor, h, stop=stop)
-                unstable = ds.status.sel(temperature=T, M=M).values == "unstable"
-                liquid_ok = (v["status"] == "ok") & ~unstable
-                vapour_ok = (v["vapour_status"] == "ok") & ~unstable
+        table = coexistence_table(rejudged(ds, floor, h, stop))
+        for T in table.temperature.values:
+            for M in table.M.values:
+                t = table.sel(temperature=T, M=M)
                 row = dict(run=run_dir.name, mass=cfg["mass"], h=cfg["h"], length=length,
-                           temperature=float(T), M=float(M), replicas=len(liquid_ok),
-                           seconds_per_state_point=seconds,
-                           n_liquid_ok=int(liquid_ok.sum()), n_vapour_ok=int(vapour_ok.sum()),
-                           density_floor=floor)
-                for phase, ok, key in (("liquid", liquid_ok, "rho_liquid"),
-                                       ("gas", vapour_ok, "rho_gas")):
-                    x = np.asarray(v[key], float)[ok]
-                    mean = float(x.mean()) if x.size else math.nan
-                    se = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
-                    ref = getattr(exact, f"rho_{phase}") if exact is not None else math.nan
-                    row[f"rho_{phase}"] = mean
-                    row[f"rho_{phase}_se"] = se
-                    row[f"rho_{phase}_exact"] = ref
-                    row[f"rho_{phase}_rel_error"] = (mean - ref) / ref if ref == ref else math.nan
+                           temperature=float(T), M=float(M), replicas=int(t.n_replicas),
+                           seconds_per_state_point=seconds, n_liquid_ok=int(t.n_ok),
+                           n_vapour_ok=int(t.n_vapour_resolved), density_floor=floor)
+                for phase in ("liquid", "gas"):
+                    for suffix in ("", "_err", "_exact", "_rel_error"):
+                        row[f"rho_{phase}{suffix}"] = float(t[f"rho_{phase}{suffix}"])
                 rows.append(row)
     return rows
 
