@@ -49,3 +49,22 @@ def lattice_configuration(rng, n_replicas, n_side, box, jitter=0.2):
     spacing = box / n_side
     x = grid[None] + rng.uniform(-jitter, jitter, (n_replicas, grid.shape[0], d)) * spacing
     return x
+
+
+def die_after_checkpoint(monkeypatch, error, at: int | None = None):
+    """Make `RunCheckpoint.save` save, then raise ``error``: after its ``at``-th save, or after
+    every save (None): a run killed right after a checkpoint. Returns a function that puts the
+    real save back."""
+    from warpvdw.scenes import runner
+
+    real = runner.RunCheckpoint.save
+    calls = [0]
+
+    def save_then_die(self, batch, state):
+        real(self, batch, state)
+        calls[0] += 1
+        if at is None or calls[0] == at:
+            raise error
+
+    monkeypatch.setattr(runner.RunCheckpoint, "save", save_then_die)
+    return lambda: monkeypatch.setattr(runner.RunCheckpoint, "save", real)

@@ -18,7 +18,7 @@ import warpvdw.sweep.run
 from warpvdw import sweep as sw
 from warpvdw.sweep.directory import _locked
 from warpvdw.cli import main
-from conftest import TINY_SWEEP
+from conftest import TINY_SWEEP, die_after_checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
 QUICK = (REPO / "sweeps" / "quick.yaml").read_text()
@@ -136,21 +136,13 @@ def test_lost_manifest_is_rebuilt_from_the_sweep_file_and_the_batches(tmp_path):
 
 
 def test_summary_says_batches_resumed_from_checkpoints(tmp_path, monkeypatch):
-    from warpvdw.scenes import runner
-
     p = tmp_path / "tiny.yaml"
     p.write_text(TINY_SWEEP.replace("batch_size: 4", "batch_size: 12\ncheckpoint_every: 1"))
     out = tmp_path / "out"
-    real = runner.RunCheckpoint.save
-
-    def die(self, batch, state):
-        real(self, batch, state)
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(runner.RunCheckpoint, "save", die)
+    restore = die_after_checkpoint(monkeypatch, KeyboardInterrupt)
     with pytest.raises(KeyboardInterrupt):
         sw.run_sweep(p, out, progress=False)
-    monkeypatch.setattr(runner.RunCheckpoint, "save", real)
+    restore()
     summary = sw.run_sweep(p, out, progress=False)
     assert summary.resumed and "resumed from checkpoints of an earlier run: 1 of the 2" in \
         summary.report()

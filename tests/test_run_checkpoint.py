@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import die_after_checkpoint
 
 from warpvdw.scenes import runner
 from warpvdw.scenes.runner import run_scene
@@ -27,20 +28,12 @@ def test_killed_scene_resumes_from_checkpoint_to_the_same_dataset(tmp_path, monk
     straight = run_scene("slab", PARAMS, n_replicas=2, device="cpu")
     stem = tmp_path / "ckpt" / "slab"
 
-    real_save = runner.RunCheckpoint.save
-    calls = {"n": 0}
-
-    def save_then_die(self, batch, state):
-        real_save(self, batch, state)
-        calls["n"] += 1
-        if calls["n"] == 2:  # killed right after the second checkpoint (sample 4 of 7)
-            raise Killed
-
-    monkeypatch.setattr(runner.RunCheckpoint, "save", save_then_die)
+    # killed right after the second checkpoint (sample 4 of 7)
+    restore = die_after_checkpoint(monkeypatch, Killed, at=2)
     with pytest.raises(Killed):
         run_scene("slab", PARAMS, n_replicas=2, device="cpu", checkpoint=stem, checkpoint_every=2)
     assert runner.RunCheckpoint(stem).exists()
-    monkeypatch.setattr(runner.RunCheckpoint, "save", real_save)
+    restore()
 
     resumed = run_scene("slab", PARAMS, n_replicas=2, device="cpu", checkpoint=stem,
                         checkpoint_every=2)
@@ -51,16 +44,10 @@ def test_killed_scene_resumes_from_checkpoint_to_the_same_dataset(tmp_path, monk
 def test_resume_really_starts_from_the_checkpoint(tmp_path, monkeypatch):
     """Guard: the resumed run takes fewer steps than a fresh one (it did not start over)."""
     stem = tmp_path / "slab"
-    real_save = runner.RunCheckpoint.save
-
-    def save_then_die(self, batch, state):
-        real_save(self, batch, state)
-        raise Killed
-
-    monkeypatch.setattr(runner.RunCheckpoint, "save", save_then_die)
+    restore = die_after_checkpoint(monkeypatch, Killed)
     with pytest.raises(Killed):
         run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=stem, checkpoint_every=3)
-    monkeypatch.setattr(runner.RunCheckpoint, "save", real_save)
+    restore()
     steps = []
     run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=stem, checkpoint_every=3,
               on_batch=lambda b: steps.append(b.step_count))
@@ -74,16 +61,10 @@ def test_damaged_checkpoint_is_set_aside_and_the_run_starts_over(tmp_path, monke
     the same dataset as an uninterrupted run (no BadZipFile on every rerun)."""
     straight = run_scene("slab", PARAMS, n_replicas=1, device="cpu")
     stem = tmp_path / "slab"
-    real_save = runner.RunCheckpoint.save
-
-    def save_then_die(self, batch, state):
-        real_save(self, batch, state)
-        raise Killed
-
-    monkeypatch.setattr(runner.RunCheckpoint, "save", save_then_die)
+    restore = die_after_checkpoint(monkeypatch, Killed)
     with pytest.raises(Killed):
         run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=stem, checkpoint_every=3)
-    monkeypatch.setattr(runner.RunCheckpoint, "save", real_save)
+    restore()
     ck = runner.RunCheckpoint(stem)
     if damage == "truncate_batch":
         data = ck.batch_path.read_bytes()
@@ -127,17 +108,11 @@ def test_sweep_batch_resumes_from_its_checkpoint(tmp_path, monkeypatch):
     path.write_text(SWEEP)
     run_sweep(path, tmp_path / "straight", device="cpu", progress=False)
 
-    real_save = runner.RunCheckpoint.save
-
-    def save_then_die(self, batch, state):
-        real_save(self, batch, state)
-        raise Killed
-
-    monkeypatch.setattr(runner.RunCheckpoint, "save", save_then_die)
+    restore = die_after_checkpoint(monkeypatch, Killed)
     first = run_sweep(path, tmp_path / "killed", device="cpu", progress=False)
     assert not first.ok  # the batch died after its first checkpoint
     assert list((tmp_path / "killed" / "checkpoints").glob("*.run.pkl"))
-    monkeypatch.setattr(runner.RunCheckpoint, "save", real_save)
+    restore()
     steps = []
     real_load = runner.RunCheckpoint.load
 
