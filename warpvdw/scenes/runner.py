@@ -16,11 +16,13 @@ import hashlib
 import json
 import os
 import pickle
+import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import warp as wp
 import xarray as xr
 
 from warpvdw.engine.batch import Batch
@@ -180,6 +182,8 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     ds.attrs.update(scene=scene, effects=block.effects.label(), integrator=params.integrator,
                     precision=params.precision, n_particles=params.n_particles,
                     box=" ".join(f"{L:.6g}" for L in batch.box))
+    # wall seconds by phase, summed over resumed segments (start-up and writing not included)
+    ds.attrs.update({f"seconds_{k}": round(v, 3) for k, v in loop["seconds"].items()})
     if ckpt is not None:
         ckpt.remove()
     if params.retry_unstable > 0 and unstable.any():
@@ -285,14 +289,36 @@ def _fresh_start(block: _Block, device, on_batch, tick, started):
         time_step = apply_time_step(batch, dt, targets=block.T_rep)
     if on_batch is not None:
         on_batch(batch)
-    batch.step(params.equilibration_steps, callback=tick)
+    seconds = dict.fromkeys(PHASES, 0.0)
+    with _timed(batch, seconds, "equilibration"):
+        batch.step(params.equilibration_steps, callback=tick)
     batch.set_target_temperature(block.T_rep)
     batch.time = 0.0
     n = block.n_samples
     loop = dict(next_sample=0, started=started, time_step=time_step, n_hist=0,
                 times=np.zeros(n), hist_sum=np.zeros((block.size, len(block.centres))),
-                series={k: np.full((block.size, n), np.nan) for k in SERIES})
+                series={k: np.full((block.size, n), np.nan) for k in SERIES}, seconds=seconds)
     return batch, loop
+
+
+#: The parts of a run whose wall time is recorded (dataset attribute ``seconds_<phase>``).
+PHASES = ("equilibration", "production_steps", "sampling", "checkpoints")
+
+
+class _timed:
+    """Adds the wall time of a block to ``seconds[phase]``, the device synchronised at both
+    ends so asynchronous kernels are charged to the phase that launched them."""
+
+    def __init__(self, batch, seconds: dict, phase: str):
+        self.batch, self.seconds, self.phase = batch, seconds, phase
+
+    def __enter__(self):
+        wp.synchronize_device(self.batch.device)
+        self.t0 = time.perf_counter()
+
+    def __exit__(self, *exc):
+        wp.synchronize_device(self.batch.device)
+        self.seconds[self.phase] += time.perf_counter() - self.t0
 
 
 def _sample(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_every: int, tick):
@@ -302,23 +328,28 @@ def _sample(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_every:
     n_samples = block.n_samples
     window_start = averaging_window_start(n_samples)
     series, times, hist_sum = loop["series"], loop["times"], loop["hist_sum"]
+    seconds = loop.setdefault("seconds", dict.fromkeys(PHASES, 0.0))
     for s in range(loop["next_sample"], n_samples):
         if s > 0:
-            batch.step(params.sample_every, callback=tick)
-        e = batch.energies()
-        times[s] = batch.time
-        for name in SERIES:
-            series[name][:, s] = e[_ENERGY_KEY[name]]
-        for obs in observers:
-            obs.sample(batch, s, batch.time)
-        if s >= window_start:
-            hist_sum += device_density_histogram(batch.rho, batch.replica, batch.n_replicas,
-                                                 block.edges)
-            loop["n_hist"] += 1
+            with _timed(batch, seconds, "production_steps"):
+                batch.step(params.sample_every, callback=tick)
+        with _timed(batch, seconds, "sampling"):
+            e = batch.energies()
+            times[s] = batch.time
+            for name in SERIES:
+                series[name][:, s] = e[_ENERGY_KEY[name]]
+            for obs in observers:
+                obs.sample(batch, s, batch.time)
+            if s >= window_start:
+                hist_sum += device_density_histogram(batch.rho, batch.replica,
+                                                     batch.n_replicas, block.edges)
+                loop["n_hist"] += 1
         if ckpt is not None and checkpoint_every and (s + 1) % checkpoint_every == 0 \
                 and s + 1 < n_samples:
             loop["next_sample"] = s + 1
-            ckpt.save(batch, {**loop, "observers": observers, "step_count": batch.step_count})
+            with _timed(batch, seconds, "checkpoints"):
+                ckpt.save(batch, {**loop, "observers": observers,
+                                  "step_count": batch.step_count})
 
 
 def _dataset(block: _Block, batch, loop: dict, observers):
