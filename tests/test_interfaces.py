@@ -1,21 +1,35 @@
 """Scene measurements (`warpvdw.scenes.measurements`): estimators on synthetic data with known answers,
-the pair forces against the Warp kernels, and tiny real runs through `run_scene`."""
+the Warp virial pass against the NumPy pair forces (themselves checked against the kernels'
+accelerations), and tiny real runs through `run_scene`."""
 
 import math
 import warnings
 
 import numpy as np
 import pytest
+from reference_virial import pair_forces, particle_virial
 
 from warpvdw import Batch, Physics
-from warpvdw.scenes.measurements import (DropletObserver, QuenchObserver, _batch_arrays,
-                                         density_profile, disc_radius, domain_size, field_pressure,
-                                         fit_slab_profile, grid_density, observers_for, pair_forces,
-                                         particle_virial, periodic_centre, projected_kernel,
-                                         slab_profile_model, surface_tension_from_profile,
-                                         surface_tension_from_tensor)
-from warpvdw.scenes.runner import run_scene
+from warpvdw.engine.virial import particle_virials
+from warpvdw.scenes.measurements import (
+    DropletObserver,
+    QuenchObserver,
+    _batch_arrays,
+    density_profile,
+    disc_radius,
+    domain_size,
+    field_pressure,
+    fit_slab_profile,
+    grid_density,
+    observers_for,
+    periodic_centre,
+    projected_kernel,
+    slab_profile_model,
+    surface_tension_from_profile,
+    surface_tension_from_tensor,
+)
 from warpvdw.scenes.parameters import SceneParameters
+from warpvdw.scenes.runner import run_scene
 
 
 # ----------------------------------------------------------------------------- profile fit
@@ -148,42 +162,111 @@ def test_domain_size_from_particles_with_modulated_density():
     assert domain_size(f, box) < 0.5 * lam
 
 
-# ----------------------------------------------------------------------------- pair forces
-@pytest.mark.parametrize("physics,M,box", [
+# ----------------------------------------------------------------------------- pair forces, virial
+PAIR_CASES = [
     (Physics(h=2.5, H=5.0), 0.0, (16.0, 14.0)),
     (Physics(h=2.5, H=5.0, eta=0.3, alpha=0.5, beta=0.5, core_strength=0.2, core_radius=1.0), 2.0,
      (16.0, 14.0)),
     (Physics(h=2.5, H=5.0, eta=0.3, adaptive_h=True), 1.0, (21.0, 21.0)),
-])
-def test_pair_forces_reproduce_the_kernel_accelerations(physics, M, box):
-    """sum_j f_ij / m_i equals dv_i/dt of the Warp kernels: the virial is built from the forces
-    the particles really exert."""
-    rng = np.random.default_rng(7)
+    (Physics(h=2.5, H=5.0, alpha=1.0, beta=2.0), 0.0, (11.0, 16.0)),
+]
+
+
+def _random_batch(physics, M, box, precision="float64", integrator="verlet", seed=7,
+                  number_density=0.7):
+    """Two replicas of uniform random particles: many pairs cross the periodic faces."""
+    rng = np.random.default_rng(seed)
     box = np.asarray(box)
-    n = int(0.7 * box.prod())
-    x = rng.random((2, n, 2)) * box
+    n = int(number_density * box.prod())
+    x = rng.random((2, n, box.size)) * box
     v = rng.normal(0, 0.3, x.shape)
     u = rng.uniform(0.5, 1.0, (2, n))
-    b = Batch(x, v, u, box=box, physics=physics, gradient_coefficient=M, precision="float64",
-              device="cpu", masses=rng.uniform(0.5, 1.5, (2, n)))
+    return Batch(x, v, u, box=box, physics=physics, gradient_coefficient=M, precision=precision,
+                 device="cpu", masses=rng.uniform(0.5, 1.5, (2, n)), integrator=integrator,
+                 dt=0.002)
+
+
+def _reference_args(b, a, r):
+    args = (a["positions"][r], a["velocities"][r], a["masses"][r], a["density"][r],
+            a["stress_h"][r], a["stress_H"][r], b.box, b.physics, b.effects)
+    return args, dict(hs=None if a["hs"] is None else a["hs"][r], sound_speed=a["sound_speed"][r])
+
+
+@pytest.mark.parametrize("physics,M,box", PAIR_CASES)
+def test_pair_forces_reproduce_the_kernel_accelerations(physics, M, box):
+    """The reference: sum_j f_ij / m_i equals dv_i/dt of the Warp kernels, so the virial
+    reference is built from the forces the particles really exert."""
+    b = _random_batch(physics, M, box)
     rates = b.evaluate_rates()
     a = _batch_arrays(b)
+    n = b.n_per_replica
     for r in range(2):
-        args = (a["positions"][r], a["velocities"][r], a["masses"][r], a["density"][r],
-                a["stress_h"][r], a["stress_H"][r], box, b.physics, b.effects)
-        kw = dict(hs=None if a["hs"] is None else a["hs"][r], sound_speed=a["sound_speed"][r])
+        args, kw = _reference_args(b, a, r)
         i, j, _, f = pair_forces(*args, **kw)
         acc = np.zeros((n, 2))
         np.add.at(acc, i, f)
         np.add.at(acc, j, -f)
         acc /= a["masses"][r][:, None]
         np.testing.assert_allclose(acc, rates["dvdt"][r], atol=1e-9 * np.abs(rates["dvdt"][r]).max())
-        w = particle_virial(*args, **kw)
-        assert w.shape == (n, 2, 2)
-        np.testing.assert_allclose(w, np.swapaxes(w, 1, 2))
         fp = field_pressure(a["masses"][r], a["density"][r], a["cohesive_density"][r],
                             a["stress_h"][r], a["stress_H"][r], 2)
         assert fp.shape == (n, 2, 2) and np.all(np.isfinite(fp))
+
+
+@pytest.mark.parametrize("physics,M,box", PAIR_CASES)
+@pytest.mark.parametrize("kinetic", [True, False])
+def test_virial_pass_matches_the_numpy_reference(physics, M, box, kinetic):
+    """The Warp virial pass equals the float64 NumPy virial particle by particle."""
+    b = _random_batch(physics, M, box)
+    b.evaluate_rates()
+    a = _batch_arrays(b)
+    w = particle_virials(b, kinetic=kinetic)
+    assert w.shape == (2, b.n_per_replica, 2, 2)
+    for r in range(2):
+        args, kw = _reference_args(b, a, r)
+        ref = particle_virial(*args, **kw, kinetic=kinetic)
+        np.testing.assert_allclose(w[r], ref, rtol=0, atol=1e-11 * np.abs(ref).max())
+    np.testing.assert_array_equal(w, np.swapaxes(w, 2, 3))
+
+
+def test_virial_pass_in_3d_float32_and_after_an_rk4_step():
+    """3D, single precision and an RK4 step (whose last rate evaluation is at a stage state,
+    not at the final positions: the pass must search neighbours at the current positions)."""
+    physics = Physics(h=2.0, H=4.0, dim=3, alpha=0.5, beta=0.5)
+    for precision, integrator, tol in (("float64", "rk4", 1e-11), ("float32", "verlet", 2e-5)):
+        b = _random_batch(physics, 0.0, (9.0, 8.5, 10.0), precision=precision,
+                          integrator=integrator, seed=3, number_density=0.3)
+        b.step(2)
+        assert b.running.all()
+        a = _batch_arrays(b)
+        w = particle_virials(b)
+        for r in range(2):
+            args, kw = _reference_args(b, a, r)
+            ref = particle_virial(*args, **kw)
+            np.testing.assert_allclose(w[r], ref, rtol=0, atol=tol * np.abs(ref).max())
+
+
+def test_virial_pass_leaves_the_trajectory_alone():
+    """Measuring the virial between steps changes no bit of the trajectory."""
+    physics = PAIR_CASES[1][0]
+    plain, measured = (_random_batch(physics, 2.0, (16.0, 14.0), integrator=i) for i in
+                       ("rk4", "rk4"))
+    for _ in range(3):
+        plain.step(2)
+        measured.step(2)
+        particle_virials(measured)
+    for key in ("positions", "velocities", "internal_energy"):
+        np.testing.assert_array_equal(plain.state()[key], measured.state()[key])
+
+
+def test_virial_pass_gives_nan_for_a_frozen_replica():
+    b = _random_batch(PAIR_CASES[0][0], 0.0, (16.0, 14.0))
+    b.evaluate_rates()
+    status = b.status.numpy()
+    status[1] = 1
+    b.status.assign(status)
+    w = particle_virials(b)
+    assert np.all(np.isfinite(w[0])) and np.all(np.isnan(w[1]))
 
 
 # ----------------------------------------------------------------------------- observers
@@ -255,7 +338,12 @@ def test_validation_quick_slab_case(tmp_path):
     """The validation driver end to end on its smallest case (the quick slab)."""
     import json
 
-    from warpvdw.studies.validation import cases, mean_se, run_validation, two_phase_particles
+    from warpvdw.studies.validation import (
+        cases,
+        mean_se,
+        run_validation,
+        two_phase_particles,
+    )
 
     assert mean_se([1.0, 3.0]) == {"mean": 2.0, "se": 1.0, "n": 2}
     assert math.isnan(mean_se([np.nan])["mean"])

@@ -49,14 +49,15 @@
 Time averages are over the averaging window, the second half of the samples (index >= n // 2;
 the slab and droplet observers sample only there). Replicas that are not running (frozen by
 the health check) get NaN. With ``pressure_tensor: false`` in the scene parameters the pair
-virial is not computed (its cost grows with the neighbour count, about 0.3 s a replica a
-sample at 3600 particles and 700 neighbours): pressures and tensions are then NaN. Everything is NumPy float64 on ``batch.state()``
-and the stored rate arrays of the last rate evaluation (no extra rate evaluation, so the
+virial is not computed (one more neighbour pass a sample): pressures and tensions are then
+NaN. The virial is the Warp pass `warpvdw.engine.virial.particle_virials`, built from the
+force pass's own term functions; everything else is NumPy float64 on ``batch.state()``. Both
+read the stored rate arrays of the last rate evaluation (no extra rate evaluation, so the
 trajectory is untouched). The slab observer works in 2D and 3D; the droplet and quench
 observers are 2D only and raise NotImplementedError in 3D.
 
 The pure functions (`density_profile`, `fit_slab_profile`, `surface_tension_from_profile`,
-`particle_virial`, `pair_forces`, `grid_density`, `domain_size`, `disc_radius`, ...) are
+`grid_density`, `domain_size`, `disc_radius`, ...) are
 usable on their own.
 """
 
@@ -68,9 +69,9 @@ import warnings
 
 import numpy as np
 from scipy.optimize import curve_fit
-from scipy.spatial import cKDTree
 
 from warpvdw.engine.kernels import lucy_normalisation
+from warpvdw.engine.virial import particle_virials
 from warpvdw.eos import VanDerWaals
 from warpvdw.scenes.measurement import Measurement
 from warpvdw.timeseries import averaging_window_start
@@ -89,8 +90,6 @@ __all__ = [
     "fit_slab_profile",
     "surface_tension_from_profile",
     "surface_tension_from_tensor",
-    "pair_forces",
-    "particle_virial",
     "field_pressure",
     "grid_density",
     "replica_fields",
@@ -280,86 +279,6 @@ def _stress_matrix(s, n, d):
     return s.reshape(n, d, d)
 
 
-def pair_forces(positions, velocities, masses, rho, stress_h, stress_H, box, physics, effects,
-                hs=None, sound_speed=None):
-    """All interacting pairs of one replica and the force f_ij on i from j
-    (`docs/equations.md`, pass 3; f_ji = -f_ij).
-
-    Args:
-        positions, velocities: (N, d); masses, rho: (N,).
-        stress_h, stress_H: A^h = P^h/rho^2 and A^H = P^H/rhobar^2, (N,) or (N, d, d)
-            (``stress_H`` ignored without cohesion).
-        physics, effects: the batch's `Physics` and `Effects`.
-        hs: (N,) adaptive smoothing lengths (with ADKE), else None.
-        sound_speed: (N,) (needed with artificial viscosity).
-    Returns:
-        i, j (P,) pair indices (i < j), r_ij (P, d) = min image of x_i - x_j, f_ij (P, d).
-    """
-    box = np.asarray(box, float)
-    d = box.size
-    x = _wrap(positions, box)
-    n = len(x)
-    m = np.asarray(masses, float).reshape(n)
-    tree = cKDTree(x, boxsize=box)
-    rmax = physics.max_support(effects)
-    pairs = tree.query_pairs(rmax, output_type="ndarray")
-    i, j = pairs[:, 0], pairs[:, 1]
-    r_ij = _min_image(x[i] - x[j], box)
-    r = np.sqrt(np.sum(r_ij * r_ij, axis=1))
-    if effects.adaptive_h and hs is not None:
-        hs = np.asarray(hs, float).reshape(n)
-        h_ij = 0.5 * (hs[i] + hs[j])
-    else:
-        h_ij = np.full(len(i), physics.h)
-    H_ij = h_ij * (physics.H / physics.h)
-    mm = m[i] * m[j]
-    f_h = lucy_f(r, h_ij, d)
-    Ah = _stress_matrix(stress_h, n, d)
-    force = (mm * f_h)[:, None] * np.einsum("pab,pb->pa", Ah[i] + Ah[j], r_ij)
-    if effects.cohesion:
-        AH = _stress_matrix(stress_H, n, d)
-        f_H = lucy_f(r, H_ij, d)
-        force += (mm * f_H)[:, None] * np.einsum("pab,pb->pa", AH[i] + AH[j], r_ij)
-    if effects.artificial_viscosity:
-        v = np.asarray(velocities, float).reshape(n, d)
-        c = np.asarray(sound_speed, float).reshape(n)
-        rh = np.asarray(rho, float).reshape(n)
-        vr = np.sum((v[i] - v[j]) * r_ij, axis=1)
-        mu = h_ij * vr / (r * r + 0.01 * h_ij * h_ij)
-        Pi = (-physics.alpha * 0.5 * (c[i] + c[j]) * mu + physics.beta * mu * mu) / (0.5 * (rh[i] + rh[j]))
-        Pi = np.where((vr < 0) & (r < h_ij), Pi, 0.0)
-        force += (mm * Pi * f_h)[:, None] * r_ij
-    if effects.anti_clumping:
-        sig2 = physics.core_radius ** 2
-        s = np.clip(1.0 - r * r / sig2, 0.0, None)
-        force += (8.0 * physics.core_strength / sig2 * s ** 3)[:, None] * r_ij
-    return i, j, r_ij, force
-
-
-def particle_virial(positions, velocities, masses, rho, stress_h, stress_H, box, physics, effects,
-                    hs=None, sound_speed=None, kinetic: bool = True, pairs=None):
-    """Per-particle virial pressure tensors (N, d, d) of one replica:
-    w_i = m_i v_i v_i + 1/2 sum_j r_ij (x) f_ij (symmetrised). sum_i w_i is the box-integrated
-    pressure tensor int P dV of the discrete equations; w_i / (m_i / rho_i) is the local
-    pressure at particle i in a uniform fluid. ``pairs``: the output of `pair_forces`, if
-    already computed."""
-    box = np.asarray(box, float)
-    d = box.size
-    n = len(positions)
-    if pairs is None:
-        pairs = pair_forces(positions, velocities, masses, rho, stress_h, stress_H, box, physics,
-                            effects, hs=hs, sound_speed=sound_speed)
-    i, j, r_ij, f = pairs
-    pv = 0.25 * (r_ij[:, :, None] * f[:, None, :] + f[:, :, None] * r_ij[:, None, :])
-    w = np.zeros((n, d, d))
-    np.add.at(w, i, pv)
-    np.add.at(w, j, pv)
-    if kinetic:
-        v = np.asarray(velocities, float).reshape(n, d)
-        w += np.asarray(masses, float).reshape(n)[:, None, None] * v[:, :, None] * v[:, None, :]
-    return w
-
-
 def field_pressure(masses, rho, rhobar, stress_h, stress_H, dim: int, cohesion: bool = True):
     """Volume-weighted local SPH pressure tensors (N, d, d) of one replica:
     (m_i / rho_i) P^h_i + (m_i / rhobar_i) P^H_i = m_i (rho_i A^h_i + rhobar_i A^H_i)."""
@@ -511,18 +430,6 @@ def _batch_arrays(batch) -> dict:
     return out
 
 
-def _pairs(batch, a: dict, r: int):
-    return pair_forces(a["positions"][r], a["velocities"][r], a["masses"][r], a["density"][r],
-                       a["stress_h"][r], a["stress_H"][r], batch.box, batch.physics, batch.effects,
-                       hs=None if a["hs"] is None else a["hs"][r], sound_speed=a["sound_speed"][r])
-
-
-def _virial(batch, a: dict, r: int, pairs=None) -> np.ndarray:
-    return particle_virial(a["positions"][r], a["velocities"][r], a["masses"][r], a["density"][r],
-                           a["stress_h"][r], a["stress_H"][r], batch.box, batch.physics,
-                           batch.effects, pairs=_pairs(batch, a, r) if pairs is None else pairs)
-
-
 def _field(batch, a: dict, r: int) -> np.ndarray:
     return field_pressure(a["masses"][r], a["density"][r], a["cohesive_density"][r],
                           a["stress_h"][r], a["stress_H"][r], batch.dim, batch.effects.cohesion)
@@ -577,6 +484,7 @@ class SlabObserver:
         vir = np.full((R, d, d), np.nan)
         fld = np.full((R, d, d), np.nan)
         bin_volume = box[0] / nb * np.prod(box[1:])
+        virials = particle_virials(batch) if tensor else None
         for r in range(R):
             if not a["ok"][r]:
                 continue
@@ -586,7 +494,7 @@ class SlabObserver:
             _, prof[r] = density_profile(x, m, box, batch.physics.h, nb, centre=c)
             if not tensor:
                 continue
-            w = _virial(batch, a, r)
+            w = virials[r]
             vir[r] = w.sum(axis=0)
             fld[r] = _field(batch, a, r).sum(axis=0)
             xs = np.mod(x[:, 0] - c + 0.5 * box[0], box[0])
@@ -686,6 +594,7 @@ class DropletObserver:
         R = batch.n_replicas
         box = np.asarray(batch.box, float)
         row = np.full((R, 7), np.nan)
+        virials = particle_virials(batch) if self.params.pressure_tensor else None
         for r in range(R):
             if not a["ok"][r]:
                 continue
@@ -721,7 +630,7 @@ class DropletObserver:
             p_in_sel, p_out_sel = rp < 0.5 * radius, rp > 1.5 * radius
             row[r, [0, 5, 6]] = radius, field[inside].mean(), field[outside].mean()
             if self.params.pressure_tensor:
-                tr_v = np.trace(_virial(batch, a, r), axis1=1, axis2=2) / 2.0
+                tr_v = np.trace(virials[r], axis1=1, axis2=2) / 2.0
                 tr_f = np.trace(_field(batch, a, r), axis1=1, axis2=2) / 2.0
                 row[r, 1:5] = [tr_v[p_in_sel].sum() / a_in, tr_v[p_out_sel].sum() / a_out,
                                tr_f[p_in_sel].sum() / a_in, tr_f[p_out_sel].sum() / a_out]

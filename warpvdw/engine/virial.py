@@ -1,0 +1,127 @@
+"""The per-particle virial pressure tensor of the discrete equations, composed from the same
+term functions as the force pass (`warpvdw.engine.passes`), so no pair force is written twice.
+
+For every particle i (one thread), with f_ij the force on i from j of `docs/equations.md`
+(pass 3: both kernels' stresses, artificial viscosity, the core; f_ji = -f_ij),
+
+    w_i = m_i v_i (x) v_i  +  1/4 sum_{j != i} (r_ij (x) f_ij + f_ij (x) r_ij),
+
+so that sum_i w_i = sum_i m_i v_i v_i + sum_{i<j} r_ij (x) f_ij = int P dV, the box-integrated
+(Irving-Kirkwood) pressure tensor; each pair's share is split half to each particle. The
+pass reads the stored fields of the batch's last rate evaluation (rho, the sound speed, the
+stresses A^h, A^H and, with ADKE, h_i): it adds no rate evaluation, and the trajectory is
+untouched (the grid is rebuilt on the current positions; every step rebuilds it anyway).
+"""
+
+import functools
+
+import numpy as np
+import warp as wp
+
+from warpvdw.engine.kernels import lucy
+from warpvdw.engine.neighbours import periodic_functions, query_function
+from warpvdw.engine.physics import Effects
+from warpvdw.engine.terms import (
+    adaptive_h,
+    anti_clumping,
+    artificial_viscosity,
+    cohesion,
+    repulsion,
+)
+
+__all__ = ["particle_virials", "virial_kernel"]
+
+
+@functools.lru_cache(maxsize=None)
+def virial_kernel(effects: Effects, dim: int, scalar, mode: str):
+    """The Warp kernel ``virial(...)`` of one effect set (its arguments: see
+    `particle_virials`); off terms are absent from its code, as in the force pass."""
+    vec = wp.types.vector(dim, scalar)
+    mat = wp.types.matrix((dim, dim), scalar)
+    stress_t = mat if effects.tensor_stress else scalar
+    _, kernel_f = lucy(dim, scalar)
+    min_image, _ = periodic_functions(dim, scalar)
+    neighbours = query_function(mode)
+    pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
+    repulsion_pair = repulsion.funcs(dim, scalar, stress_t, effects.tensor_stress)[3]
+    cohesion_pair = cohesion.funcs(dim, scalar, stress_t, effects.tensor_stress)["pair"]
+    av_pair = artificial_viscosity.funcs(dim, scalar)
+    core_pair = anti_clumping.funcs(dim, scalar)
+    with_cohesion, with_av, with_core = (effects.cohesion, effects.artificial_viscosity,
+                                         effects.anti_clumping)
+    zero = scalar(0.0)
+    quarter = scalar(0.25)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def virial(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+               x: wp.array(dtype=vec), v: wp.array(dtype=vec),
+               replica: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
+               mass: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar,
+               hs: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
+               sound_speed: wp.array(dtype=scalar), stress_h: wp.array(dtype=stress_t),
+               stress_H: wp.array(dtype=stress_t), alpha: scalar, beta: scalar,
+               core_strength: scalar, core_radius: scalar, kinetic: int,
+               w: wp.array(dtype=mat)):
+        tid = wp.tid()
+        i = wp.hash_grid_point_id(grid, tid)
+        r = replica[i]
+        if status[r] != 0:
+            return
+        xi = x[i]
+        vi = v[i]
+        m_i = mass[i]
+        A_hi = stress_h[i]
+        if wp.static(with_cohesion):
+            A_Hi = stress_H[i]
+        W = mat()
+        for j in neighbours(grid, points[i], qr, r):
+            if j == i:
+                continue
+            d = min_image(xi - x[j], box)
+            rr = wp.dot(d, d)
+            h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
+            dist = wp.sqrt(rr)
+            m_j = mass[j]
+            vij = vi - v[j]
+            acc = vec()          # this pair's f_ij / m_i
+            du = zero            # the pair functions' work, unused here
+            phi = zero
+            if rr < h_ij * h_ij:
+                grad_w = -kernel_f(dist, h_ij) * d
+                acc, du = repulsion_pair(acc, du, m_j, A_hi + stress_h[j], vij, grad_w)
+                if wp.static(with_av):
+                    acc, du = av_pair(acc, du, m_j, vij, d, rr, h_ij, sound_speed[i],
+                                      sound_speed[j], rho[i], rho[j], alpha, beta, grad_w)
+            if wp.static(with_cohesion):
+                if rr < H_ij * H_ij:
+                    acc, du = cohesion_pair(acc, du, m_j, A_Hi + stress_H[j], vij,
+                                            -kernel_f(dist, H_ij) * d)
+            if wp.static(with_core):
+                acc, phi = core_pair(acc, phi, rr, d, m_i, core_strength, core_radius)
+            f = m_i * acc
+            W += quarter * (wp.outer(d, f) + wp.outer(f, d))
+        if kinetic != 0:
+            W += m_i * wp.outer(vi, vi)
+        w[i] = W
+
+    return virial
+
+
+def particle_virials(batch, kinetic: bool = True) -> np.ndarray:
+    """Per-particle virial tensors w_i (module docstring) of every replica, float64
+    (R, N, d, d), in the batch's units of energy (pressure x area in 2D, x volume in 3D).
+    Replicas that are not running get NaN. ``kinetic``: include m_i v_i v_i."""
+    R, N, d = batch.n_replicas, batch.n_per_replica, batch.dim
+    k, p, s = batch.kernels, batch.physics, batch.scalar
+    kernel = virial_kernel(batch.effects, d, s, batch.neighbour_mode)
+    out = wp.zeros(batch.n_total, dtype=k.mat, device=batch.device)
+    batch.grid.build(batch.x, batch.replica)
+    wp.launch(kernel, dim=batch.n_total,
+              inputs=[batch.grid.id, batch.grid.points, batch.grid.query_radius(batch.max_radius),
+                      batch.x, batch.v, batch.replica, batch.status, batch.mass, batch.box_vec,
+                      s(p.h), s(p.H), batch.hs, batch.rho, batch.sound_speed, batch.stress_h,
+                      batch.stress_H, s(p.alpha), s(p.beta), s(p.core_strength),
+                      s(p.core_radius), int(kinetic), out], device=batch.device)
+    w = out.numpy().astype(float).reshape(R, N, d, d)
+    w[~np.asarray(batch.running, bool)] = np.nan
+    return w
