@@ -27,6 +27,7 @@ import warnings
 
 import numpy as np
 import xarray as xr
+from scipy.optimize import curve_fit
 
 from warpvdw import eos
 from warpvdw.scenes.coexistence import (
@@ -562,7 +563,6 @@ def interface_table(ds: xr.Dataset, *, fit: bool = True) -> xr.Dataset | None:
 
 def _powerlaw_fit(M, w, sw):
     """curve_fit of w = c M^p; returns (c, c_err, p, p_err, chi2_red, weighted)."""
-    from scipy.optimize import curve_fit
 
     M, w = np.asarray(M, float), np.asarray(w, float)
     if len(M) < 2:
@@ -589,6 +589,50 @@ def _powerlaw_fit(M, w, sw):
     return float(popt[0]), float(perr[0]), float(popt[1]), float(perr[1]), chi2_red, weighted
 
 
+def _pooled_width_exponent(pooled: list, exponents: np.ndarray, amplitudes: np.ndarray) -> dict:
+    """One exponent p shared by all temperatures, a separate amplitude each (weighted
+    least squares): the ``width_exponent_pooled*`` attributes of `fit_interface_width`.
+    ``pooled``: (temperature index, M, w, sigma) per temperature with >= 2 points;
+    ``exponents``, ``amplitudes``: the per-temperature fits, the starting point."""
+    attrs = {"width_exponent_theory": 0.5,
+             "width_exponent_pooled": math.nan, "width_exponent_pooled_err": math.nan,
+             "width_exponent_pooled_chi2_red": math.nan, "width_exponent_pooled_n_points": 0}
+    npts = sum(len(p[1]) for p in pooled)
+    if pooled and npts > len(pooled) + 1:
+        Ms = np.concatenate([p[1] for p in pooled])
+        Ws = np.concatenate([p[2] for p in pooled])
+        Ss = np.concatenate([p[3] for p in pooled])
+        grp = np.concatenate([np.full(len(p[1]), k) for k, p in enumerate(pooled)])
+        sigma, weighted = _fill_sigma(Ss, scale=Ws)
+        K = len(pooled)
+        p0 = [np.nanmedian(exponents[[p[0] for p in pooled]])] + \
+            [amplitudes[p[0]] for p in pooled]
+        p0 = [0.5 if not np.isfinite(v) else v for v in p0]
+
+        def model(_x, p, *cs):
+            return np.asarray(cs)[grp] * Ms ** p
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                popt, pcov = curve_fit(model, np.arange(len(Ws)), Ws, p0=p0, sigma=sigma,
+                                       absolute_sigma=weighted, maxfev=20000)
+            resid = Ws - model(None, *popt)
+            chi2 = float(np.sum((resid / sigma) ** 2)) if weighted else float(np.sum(resid ** 2))
+            dof = len(Ws) - (K + 1)
+            chi2_red = chi2 / dof if dof > 0 else math.nan
+            if weighted and dof > 0 and chi2_red > 1:
+                pcov = pcov * chi2_red
+            attrs.update(width_exponent_pooled=float(popt[0]),
+                         width_exponent_pooled_err=float(np.sqrt(max(pcov[0, 0], 0.0))),
+                         width_exponent_pooled_chi2_red=float(chi2_red),
+                         width_exponent_pooled_n_points=int(len(Ws)))
+        except Exception:  # pragma: no cover
+            pass
+
+    return attrs
+
+
 def fit_interface_width(itable: xr.Dataset, min_points: int = 2) -> xr.Dataset:
     """Fit the interface width to w = c M^p (square-gradient theory: p = 1/2).
 
@@ -608,8 +652,6 @@ def fit_interface_width(itable: xr.Dataset, min_points: int = 2) -> xr.Dataset:
     ``width_exponent_theory`` = 0.5.  Fits use ``scipy.optimize.curve_fit`` weighted by the
     standard errors (covariance inflated by chi^2/dof when > 1).
     """
-    from scipy.optimize import curve_fit
-
     w = itable["interface_width"].transpose("temperature", "M")
     sw = itable["interface_width_se"].transpose("temperature", "M") \
         if "interface_width_se" in itable else xr.full_like(w, np.nan)
@@ -639,41 +681,7 @@ def fit_interface_width(itable: xr.Dataset, min_points: int = 2) -> xr.Dataset:
         res["width_fit_chi2_red"][i] = chi
         pooled.append((i, Mv[m], W[i][m], SW[i][m]))
 
-    attrs = {"width_exponent_theory": 0.5,
-             "width_exponent_pooled": math.nan, "width_exponent_pooled_err": math.nan,
-             "width_exponent_pooled_chi2_red": math.nan, "width_exponent_pooled_n_points": 0}
-    npts = sum(len(p[1]) for p in pooled)
-    if pooled and npts > len(pooled) + 1:
-        Ms = np.concatenate([p[1] for p in pooled])
-        Ws = np.concatenate([p[2] for p in pooled])
-        Ss = np.concatenate([p[3] for p in pooled])
-        grp = np.concatenate([np.full(len(p[1]), k) for k, p in enumerate(pooled)])
-        sigma, weighted = _fill_sigma(Ss, scale=Ws)
-        K = len(pooled)
-        p0 = [np.nanmedian(res["width_exponent"][[p[0] for p in pooled]])] + \
-            [res["width_amplitude"][p[0]] for p in pooled]
-        p0 = [0.5 if not np.isfinite(v) else v for v in p0]
-
-        def model(_x, p, *cs):
-            return np.asarray(cs)[grp] * Ms ** p
-
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                popt, pcov = curve_fit(model, np.arange(len(Ws)), Ws, p0=p0, sigma=sigma,
-                                       absolute_sigma=weighted, maxfev=20000)
-            resid = Ws - model(None, *popt)
-            chi2 = float(np.sum((resid / sigma) ** 2)) if weighted else float(np.sum(resid ** 2))
-            dof = len(Ws) - (K + 1)
-            chi2_red = chi2 / dof if dof > 0 else math.nan
-            if weighted and dof > 0 and chi2_red > 1:
-                pcov = pcov * chi2_red
-            attrs.update(width_exponent_pooled=float(popt[0]),
-                         width_exponent_pooled_err=float(np.sqrt(max(pcov[0, 0], 0.0))),
-                         width_exponent_pooled_chi2_red=float(chi2_red),
-                         width_exponent_pooled_n_points=int(len(Ws)))
-        except Exception:  # pragma: no cover
-            pass
+    attrs = _pooled_width_exponent(pooled, res["width_exponent"], res["width_amplitude"])
 
     T = itable["temperature"]
     wunits = itable["interface_width"].attrs.get("units", "reduced (l)")
