@@ -165,7 +165,9 @@ def test_a_failing_write_keeps_the_earlier_files_and_says_what_failed(tmp_path, 
         return real(ds, path)
 
     monkeypatch.setattr(warpvdw.sweep.batch, "write_dataset_atomic", full)
-    code, stdout, _ = run_cli(["run", str(p), "--out", str(out), "--quiet"], capsys)
+    # --workers 1: the simulated disk is in this process
+    code, stdout, _ = run_cli(["run", str(p), "--out", str(out), "--quiet", "--workers", "1"],
+                              capsys)
     assert code == 1 and "No space left on device" in stdout
     files = sorted((out / "batches").glob("*.nc"))
     assert len(files) == 3

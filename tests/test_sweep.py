@@ -21,6 +21,7 @@ import xarray as xr
 import yaml
 
 import warpvdw.scenes.runner
+import warpvdw.sweep.run
 from warpvdw import sweep as sw
 from warpvdw.cli import main
 from warpvdw.problems import ConfigError
@@ -284,7 +285,7 @@ def test_failing_batch_others_finish(tmp_path, monkeypatch, capsys):
                     gradient_coefficients=gradient_coefficients, **kw)
 
     monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", broken)
-    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 1
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--workers", "1"]) == 1
     report = capsys.readouterr().out
     assert "3 run now" in report and "1 failed" in report and "simulated device failure" in report
     assert "NOT ok" in report
@@ -362,6 +363,62 @@ def test_dask_local_cluster(reference, tmp_path, monkeypatch):
                                progress=False)
     assert summary.ok and len(summary.ran) == 4
     assert_same_results(tmp_path / "out", ref_out)
+
+
+@pytest.mark.parametrize("temps,Ms,replicas,workers,expect_batches", [
+    ([0.6, 0.65, 0.7], [1.0], 2, 2, 6),          # sweeps/quick.yaml: 3 points a core
+    ([0.6, 0.7], [1.0], 3, 3, 6),                # 2 points a core: 3 replicas a T won't split
+    ([0.6, 0.7, 0.8, 0.9], [0.0, 1.0], 4, 2, 2),  # one batch per compiled effect set
+    ([0.6, 0.7, 0.8, 0.9], [1.0], 4, 4, 4),
+])
+def test_cpu_tiling_gives_every_worker_the_same_work(temps, Ms, replicas, workers,
+                                                     expect_batches):
+    """The tiling cut for W single-threaded workers finishes in ceil(points / W) replica-runs
+    a worker, the best any tiling can do, and with no more batches than that needs."""
+    from warpvdw.sweep.plan import cpu_batch_size, plan_batches
+
+    text = TINY.replace("batch_size: 4\n", "").replace("temperatures: [0.7, 0.9]",
+                                                       f"temperatures: {temps}")
+    text = text.replace("M: [0.0, 1.0]", f"M: {Ms}").replace("replicas: 3",
+                                                           f"replicas: {replicas}")
+    cfg = parse_sweep(text)
+    specs = plan_batches(cfg, cpu_batch_size(cfg, workers))
+    sizes = [s.n_points for s in specs]
+    n_points = len(temps) * len(Ms) * replicas
+    assert sum(sizes) == n_points
+    rounds = -(-len(sizes) // workers)
+    assert rounds * max(sizes) == -(-n_points // workers)
+    assert len(specs) == expect_batches
+
+
+def test_cpu_runs_use_every_core_by_default(tmp_path, monkeypatch, capsys):
+    """`warpvdw run` on the CPU: one worker process per core (2 here, whatever the machine),
+    a tiling cut for them, and the same numbers as a run in turn."""
+    monkeypatch.setattr(warpvdw.sweep.run, "usable_cores", lambda: 2)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
+    path = write(tmp_path / "tiny.yaml", TINY.replace("batch_size: 4\n", ""))
+    assert main(["run", str(path), "--out", str(tmp_path / "auto"), "--quiet"]) == 0
+    report = capsys.readouterr().out
+    assert "2 batches at a time, one worker process per CPU core" in report
+    manifest = json.loads((tmp_path / "auto" / "manifest.json").read_text())
+    assert len(manifest["batches"]) == 2        # M = 0 and M = 1: one batch a core
+    assert main(["run", str(path), "--out", str(tmp_path / "serial"), "--quiet",
+                 "--workers", "1"]) == 0
+    report = capsys.readouterr().out
+    assert "worker process" not in report
+    assert json.loads((tmp_path / "serial" / "manifest.json").read_text())["batch_size"] == 64
+    assert_same_results(tmp_path / "auto", tmp_path / "serial")
+
+
+@pytest.mark.parametrize("value", ["0", "-2", "two", "1.5"])
+def test_bad_workers_is_one_line_naming_the_flag(value, tmp_path, capsys):
+    path = write(tmp_path / "tiny.yaml", TINY)
+    with pytest.raises(SystemExit) as exc:
+        main(["run", str(path), "--out", str(tmp_path / "o"), "--workers", value])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--workers" in err and "allowed: an integer >= 1 or auto" in err
+    assert not (tmp_path / "o").exists()
 
 
 def test_quick_yaml_like_run_via_cli(tmp_path, capsys):

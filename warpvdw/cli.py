@@ -158,6 +158,18 @@ def cmd_validate(args) -> int:
     return 0
 
 
+def _workers_arg(text: str):
+    if text == "auto":
+        return text
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: an integer >= 1 or auto")
+    return n
+
+
 def cmd_run(args) -> int:
     from warpvdw.sweep.run import run_sweep
 
@@ -228,7 +240,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("sweep")
     p.add_argument("--out", required=True)
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
-    p.add_argument("--workers", type=int, default=None, help="start a local Dask cluster of N workers")
+    p.add_argument("--workers", type=_workers_arg, default="auto", metavar="N|auto",
+                   help="local Dask worker processes; auto (default): one per CPU core on the "
+                        "CPU, the batches cut so each core has one; one process on a GPU; "
+                        "1: in turn, in this process")
     p.add_argument("--quiet", action="store_true")
     device_arg(p)
     p.set_defaults(func=cmd_run)

@@ -83,8 +83,9 @@ def batch_id(cfg: SweepConfig, temperatures, Ms, replica_start: int, replica_sto
 def default_batch_size(params, device: str, free_memory: int | None = None) -> int:
     """Most replicas per batch when the sweep file gives no ``batch_size``.
 
-    CPU: `CPU_BATCH_REPLICAS`. CUDA: about `GPU_TARGET_PARTICLES` particles per batch, capped
-    so the batch uses at most half the free device memory (`BYTES_PER_PARTICLE` each).
+    CPU: `CPU_BATCH_REPLICAS` (for several worker processes see `cpu_batch_size`). CUDA:
+    about `GPU_TARGET_PARTICLES` particles per batch, capped so the batch uses at most half
+    the free device memory (`BYTES_PER_PARTICLE` each).
 
     Args:
         params: `SceneParameters` (n_particles, precision).
@@ -106,6 +107,20 @@ def default_batch_size(params, device: str, free_memory: int | None = None) -> i
         per = BYTES_PER_PARTICLE.get(params.precision, 2048) * n
         size = min(size, max(1, int(0.5 * free_memory // per)))
     return size
+
+
+def cpu_batch_size(cfg: SweepConfig, n_workers: int) -> int:
+    """The batch size (<= `CPU_BATCH_REPLICAS`) whose tiling finishes soonest on ``n_workers``
+    single-threaded CPU worker processes: it minimises the rounds x the largest batch,
+    ceil(n_batches / n_workers) x max replicas a batch (a batch's cost grows with its replicas),
+    and among equals takes the fewest batches (each costs a start-up)."""
+    best = None
+    for size in range(1, CPU_BATCH_REPLICAS + 1):
+        sizes = [s.n_points for s in plan_batches(cfg, size)]
+        key = (math.ceil(len(sizes) / n_workers) * max(sizes), len(sizes))
+        if best is None or key < best[0]:
+            best = (key, size)
+    return best[1]
 
 
 def _block_shape(nT: int, nM: int, nR: int, size: int) -> tuple[int, int, int]:

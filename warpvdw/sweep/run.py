@@ -26,6 +26,8 @@ so a run killed at any moment loses at most the batches in flight.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import os
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -54,6 +56,7 @@ from warpvdw.sweep.directory import (
 from warpvdw.sweep.plan import (
     CPU_BATCH_REPLICAS,
     batch_id,
+    cpu_batch_size,
     default_batch_size,
     describe_sweep,
     plan_batches,
@@ -261,7 +264,7 @@ def run_problems(cfg: SweepConfig, device: str | None = None) -> list[str]:
 
 
 def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | None = None,
-              workers: int | None = None, progress: bool = True) -> Summary:
+              workers: int | str | None = None, progress: bool = True) -> Summary:
     """Run (or resume) a sweep into ``out_dir``.
 
     Validates the file, refuses a directory holding another sweep, fixes the tiling on the
@@ -276,7 +279,11 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
         scheduler: address of a running Dask scheduler: one task per batch there
             (overrides ``cluster.scheduler``).
         workers: start a local Dask cluster of this many worker processes (overrides
-            ``cluster.n_workers``). Neither, and no ``cluster:`` section: run here, in turn.
+            ``cluster.n_workers``; 1: run here, in turn). ``"auto"`` (what ``warpvdw run``
+            passes by default): on the CPU, one worker process per usable core, at most one
+            per batch, and a new tiling cut so that every core has a batch; on a GPU, or with
+            a ``cluster:`` section or a scheduler, as if not given. None, and no ``cluster:``
+            section: run here, in turn.
         progress: tqdm bars for batches (and, run locally, steps).
     Returns:
         `Summary`; ``summary.ok`` is False when a batch failed or a replica went unstable.
@@ -302,13 +309,20 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
         manifest = _check_directory(out, cfg)
         notes = []
         with contextlib.ExitStack() as stack:
-            client, probe, spread = _connect(stack, where, local_probe)
-            manifest, specs = _tiling(out, cfg, manifest, probe, notes)
+            if where.remote:   # the workers' device decides the tiling
+                client, probe, spread = _connect(stack, where, None)
+                manifest, specs = _tiling(out, cfg, manifest, probe, notes)
+            else:
+                manifest, specs = _tiling(out, cfg, manifest, local_probe, notes,
+                                          n_workers=where.cpu_workers(local_probe))
             description = describe_sweep(cfg, batch_size=manifest.get("batch_size"))
             states = _scan(out, manifest)
             todo = [st.spec for st in states if st.state != "finished"]
             skipped = [st.spec.batch_id for st in states if st.state == "finished"]
             _remove_stale_temporaries(out, todo)
+            if not where.remote:
+                where = where.for_batches(len(todo), local_probe, notes)
+                client, probe, spread = _connect(stack, where, local_probe)
             results = _execute(cfg, todo, out, client, where, probe, spread, progress) if todo else []
         final = _scan(out, manifest)
         counts, unstable = _replica_outcomes(out, final)
@@ -324,27 +338,54 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
 
 @dataclass(frozen=True)
 class _Where:
-    """Where a sweep runs: here, a local Dask cluster of ``workers``, or a ``scheduler``."""
+    """Where a sweep runs: here, a local Dask cluster of ``workers``, or a ``scheduler``;
+    ``auto_cores`` > 0: one local worker process per core when the device is the CPU."""
 
     requested: str | None
     scheduler: str | None
     workers: int | None
     cluster: object
     gpu_resource: str
+    auto_cores: int = 0
 
     @classmethod
     def of(cls, cfg: SweepConfig, device, scheduler, workers) -> "_Where":
+        if workers == "auto":
+            workers, auto = None, scheduler is None and cfg.cluster is None
+        else:
+            auto = False
         if scheduler is not None and workers is not None:
             raise SweepError(["--scheduler and --workers: give one (an existing cluster or a "
                               "local one)"])
-        if workers is not None and workers < 1:
-            raise SweepError([f"--workers: got {workers}; allowed: >= 1"])
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                    or workers < 1):
+            raise SweepError([f"--workers: got {workers!r}; allowed: an integer >= 1 or auto"])
         cl = cfg.cluster
         if scheduler is None and workers is None and cl is not None:
             scheduler, workers = cl.scheduler, cl.n_workers
+        if workers == 1 and scheduler is None:
+            workers = None          # one worker: run here, no cluster
         return cls(requested=device if device is not None else cfg.device, scheduler=scheduler,
                    workers=workers, cluster=cl,
-                   gpu_resource=cl.gpu_resource if cl is not None else "GPU")
+                   gpu_resource=cl.gpu_resource if cl is not None else "GPU",
+                   auto_cores=usable_cores() if auto else 0)
+
+    def cpu_workers(self, probe: dict) -> int:
+        """Worker processes a new CPU tiling is cut for (1: no split)."""
+        if probe["device"].startswith("cuda"):
+            return 1
+        return self.auto_cores or self.workers or 1
+
+    def for_batches(self, n_todo: int, probe: dict, notes: list) -> "_Where":
+        """The automatic choice made for ``n_todo`` batches: min(cores, batches) local worker
+        processes on the CPU (none, i.e. here, for one), here on a GPU."""
+        if not self.auto_cores:
+            return self
+        n = min(self.auto_cores, n_todo) if not probe["device"].startswith("cuda") else 1
+        if n > 1:
+            notes.append(f"{n} batches at a time, one worker process per CPU core "
+                         f"({self.auto_cores} cores; --workers 1 runs them in turn)")
+        return dataclasses.replace(self, workers=n if n > 1 else None)
 
     @property
     def dask(self) -> bool:
@@ -353,6 +394,14 @@ class _Where:
     @property
     def remote(self) -> bool:
         return self.scheduler is not None
+
+
+def usable_cores() -> int:
+    """CPU cores this process may run on (its affinity mask, e.g. a batch job's allocation)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def _connect(stack, where: _Where, local_probe):
@@ -373,9 +422,10 @@ def _connect(stack, where: _Where, local_probe):
     return None, local_probe, False
 
 
-def _tiling(out: Path, cfg: SweepConfig, manifest, probe: dict, notes: list):
+def _tiling(out: Path, cfg: SweepConfig, manifest, probe: dict, notes: list, n_workers: int = 1):
     """(manifest, batch specs): the directory's tiling, or a new one (written) on its first run
-    (rebuilt to fit the batch files a lost manifest left)."""
+    (rebuilt to fit the batch files a lost manifest left), cut for ``n_workers`` CPU worker
+    processes when the file gives no batch_size."""
     if manifest is not None:
         specs = _manifest_specs(manifest)
         expect = {batch_id(cfg, s.temperatures, s.Ms, s.replica_start, s.replica_stop)
@@ -387,8 +437,12 @@ def _tiling(out: Path, cfg: SweepConfig, manifest, probe: dict, notes: list):
             notes.append(f"batch_size {cfg.batch_size} ignored: this directory keeps the tiling "
                          f"of its first run (batch_size {manifest.get('batch_size')})")
         return manifest, specs
-    size = cfg.batch_size or default_batch_size(cfg.params, probe["device"],
-                                                probe.get("free_memory") or None)
+    if cfg.batch_size:
+        size = cfg.batch_size
+    elif n_workers > 1 and not probe["device"].startswith("cuda"):
+        size = cpu_batch_size(cfg, n_workers)
+    else:
+        size = default_batch_size(cfg.params, probe["device"], probe.get("free_memory") or None)
     recovered = _recover_tiling(out, cfg, size)   # a manifest lost, batches kept
     if recovered is not None and recovered != size:
         notes.append(f"{MANIFEST} was missing: rebuilt from {SWEEP_COPY} and the finished batch "
