@@ -129,3 +129,39 @@ def test_sweep_batch_resumes_from_its_checkpoint(tmp_path, monkeypatch):
     for name in ("density_histogram", "mean_temperature", "total_energy", "domain_size"):
         np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
     assert not list((tmp_path / "killed" / "checkpoints").glob("*"))
+
+
+def test_wall_time_is_charged_to_the_phase_that_spent_it(tmp_path, monkeypatch):
+    """A slowed histogram shows up in seconds_sampling, a slowed checkpoint write in
+    seconds_checkpoints, and a resumed run keeps the seconds of its first segment."""
+    import time
+
+    real_hist, real_save = runner.device_density_histogram, runner.RunCheckpoint.save
+
+    def slow_hist(*a, **kw):
+        time.sleep(0.05)
+        return real_hist(*a, **kw)
+
+    def slow_save(self, *a, **kw):
+        time.sleep(0.2)
+        return real_save(self, *a, **kw)
+
+    monkeypatch.setattr(runner, "device_density_histogram", slow_hist)
+    monkeypatch.setattr(runner.RunCheckpoint, "save", slow_save)
+    ds = run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=tmp_path / "s",
+                   checkpoint_every=2)
+    assert ds.attrs["seconds_sampling"] >= 0.05 * 3           # >= 3 of 7 samples in the window
+    assert ds.attrs["seconds_checkpoints"] >= 0.2 * 3          # after samples 2, 4, 6 of 7
+    assert ds.attrs["seconds_equilibration"] > 0 and ds.attrs["seconds_production_steps"] > 0
+    assert ds.attrs["seconds_production_steps"] < ds.attrs["seconds_sampling"]
+
+    restore = die_after_checkpoint(monkeypatch, Killed, at=2)
+    with pytest.raises(Killed):
+        run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=tmp_path / "k",
+                  checkpoint_every=2)
+    restore()
+    resumed = run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=tmp_path / "k",
+                        checkpoint_every=2)
+    assert resumed.attrs["seconds_equilibration"] > 0           # from the first segment
+    # the first save (recorded in the second checkpoint) and the resumed run's one save
+    assert resumed.attrs["seconds_checkpoints"] >= 0.2 * 2
