@@ -29,6 +29,7 @@ from warpvdw.engine.batch import Batch
 from warpvdw.engine.checkpoint import load_checkpoint, save_checkpoint
 from warpvdw.engine.timestep import apply_time_step
 from warpvdw.io import atomic_path
+from warpvdw.progress import progress_bar
 from warpvdw.scenes.coexistence import CoexistenceObserver, window_problems
 from warpvdw.scenes.geometry import bulk_geometry_problems, resolve_geometry
 from warpvdw.scenes.histograms import (
@@ -448,8 +449,4 @@ def _mark_unstable(data: dict, unstable: np.ndarray, shape: tuple) -> None:
 
 
 def _progress(enabled: bool, total: int, desc: str):
-    if not enabled:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=desc, unit="step", leave=False)
+    return progress_bar(total, desc, "step", leave=False) if enabled else None

@@ -35,6 +35,7 @@ from pathlib import Path
 
 from warpvdw.io import prepare_output_dir, write_json_atomic, write_text_atomic
 from warpvdw.problems import ConfigError
+from warpvdw.progress import progress_bar
 from warpvdw.sweep.batch import _batch_task, _probe_device, record_failure
 from warpvdw.sweep.config import SweepConfig, load_sweep
 from warpvdw.sweep.directory import (
@@ -162,10 +163,8 @@ class Summary:
 # --------------------------------------------------------------------------- executors
 
 def _run_local(cfg, specs, out, device, progress) -> list[dict]:
-    from tqdm.auto import tqdm
-
     results = []
-    bar = tqdm(total=len(specs), desc="batches", unit="batch", disable=not progress)
+    bar = progress_bar(len(specs), "batches", "batch", enabled=progress)
     try:
         for spec in specs:
             bar.set_postfix_str(f"{spec.n_points} replicas, {spec.effects.count('+') + 1} effects")
@@ -218,7 +217,6 @@ def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus)
     import uuid
 
     from distributed import as_completed
-    from tqdm.auto import tqdm
 
     token = uuid.uuid4().hex[:8]
     futures = {}
@@ -228,7 +226,7 @@ def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus)
                             resources=resources, retries=0)
         futures[fut.key] = (fut, spec)
     results = []
-    bar = tqdm(total=len(specs), desc="batches (dask)", unit="batch", disable=not progress)
+    bar = progress_bar(len(specs), "batches (dask)", "batch", enabled=progress)
     try:
         for fut in as_completed([f for f, _ in futures.values()]):
             spec = futures[fut.key][1]
