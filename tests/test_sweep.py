@@ -462,3 +462,38 @@ def test_auto_time_step_is_resolved_once_and_recorded_as_auto(tmp_path):
             assert float(ds["dt"]) == pytest.approx(cfg.params.dt, rel=1e-12)
             assert ds.attrs["dt_rule"].startswith("auto, resolved once for the sweep grid: dt = ")
             assert ds.attrs["dt_limiting_effect"] == cfg.dt_limiting_effect != ""
+
+
+def test_dry_run_prints_the_plan_the_run_then_follows(tmp_path, capsys):
+    """--dry-run: the batches, particles, memory and an estimated time; nothing written; the
+    run that follows makes exactly the batches the plan listed."""
+    path = write(tmp_path / "tiny.yaml", TINY)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--dry-run", "--workers", "1"]) == 0
+    plan = capsys.readouterr().out
+    assert "estimated wall time" in plan and "device GiB" in plan and "64 a replica" in plan
+    assert not out.exists()
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    capsys.readouterr()
+    ids = [b["id"] for b in json.loads((out / "manifest.json").read_text())["batches"]]
+    assert len(ids) == 4 and all(f"  {i} " in plan for i in ids)
+
+
+def test_set_overrides_sweep_keys_and_names_bad_ones(tmp_path, capsys):
+    path = write(tmp_path / "tiny.yaml", TINY)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--workers", "1",
+                 "--set", "steps=40", "--set", "temperatures=[0.8]", "--set",
+                 "scene.n_particles=80"]) == 0
+    capsys.readouterr()
+    ds = sw.open_sweep(out)
+    assert list(ds.temperature.values) == [0.8]
+    assert ds.sizes["time"] == 40 // 10 + 1
+    assert yaml.safe_load((out / "sweep.yaml").read_text())["scene"]["n_particles"] == 80
+    for setting, words in (("bogus=1", "--set bogus: not a sweep key; allowed: description"),
+                           ("scene.mass=-1", "scene.mass"),
+                           ("steps.x=1", "--set steps.x: not a sweep key")):
+        code = main(["run", str(path), "--out", str(tmp_path / "bad"), "--set", setting])
+        err = capsys.readouterr().err
+        assert code == 2 and words in err and "Traceback" not in err, err
+        assert not (tmp_path / "bad").exists()

@@ -150,7 +150,7 @@ def cmd_validate(args) -> int:
     from warpvdw.sweep.plan import describe_sweep
     from warpvdw.sweep.run import run_problems
 
-    cfg = load_sweep(args.sweep)
+    cfg = load_sweep(args.sweep, _parse_set(args.set))
     problems = run_problems(cfg)
     if problems:
         raise ConfigError(problems, args.sweep)
@@ -171,10 +171,16 @@ def _workers_arg(text: str):
 
 
 def cmd_run(args) -> int:
-    from warpvdw.sweep.run import run_sweep
+    from warpvdw.sweep.run import dry_run, run_sweep
 
+    overrides = _parse_set(args.set)
+    if not args.dry_run and args.out is None:
+        raise UsageError("run: --out DIR is required (or --dry-run to see the plan)")
+    if args.dry_run:
+        print(dry_run(args.sweep, device=args.device, workers=args.workers, overrides=overrides))
+        return 0
     summary = run_sweep(args.sweep, args.out, device=args.device, scheduler=args.scheduler,
-                        workers=args.workers, progress=not args.quiet)
+                        workers=args.workers, progress=not args.quiet, overrides=overrides)
     print(summary.report())
     return 0 if summary.ok else 1
 
@@ -232,13 +238,21 @@ def build_parser() -> argparse.ArgumentParser:
     device_arg(p)
     p.set_defaults(func=cmd_scene)
 
+    set_help = ("replace a key of the sweep file: a top-level key (steps=24000, replicas=2, "
+                "'temperatures=[0.8, 0.9]') or scene.<field> (scene.mass=0.5); repeatable. "
+                "The scene fields are those of `warpvdw scene --set`")
     p = sub.add_parser("validate", help="check a sweep file, run nothing")
     p.add_argument("sweep")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=set_help)
     p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser("run", help="run a sweep (resumable)")
     p.add_argument("sweep")
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", help="the sweep directory (required unless --dry-run)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help=set_help + "; a resumed run must give the same")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the plan (batches, particles, memory, estimated time), run nothing")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     p.add_argument("--workers", type=_workers_arg, default="auto", metavar="N|auto",
                    help="local Dask worker processes; auto (default): one per CPU core on the "

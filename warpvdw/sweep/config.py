@@ -544,11 +544,13 @@ def parse_sweep(text: str, source: str = "sweep", path: str | None = None) -> Sw
                        warnings=tuple(chk.warnings))
 
 
-def load_sweep(path) -> SweepConfig:
+def load_sweep(path, overrides: dict | None = None) -> SweepConfig:
     """Read and validate a sweep file; nothing runs and no device is touched.
 
     Args:
         path: a YAML sweep file (schema in the module docstring and ``sweeps/*.yaml``).
+        overrides: ``key -> value`` replacing keys of the file before it is checked
+            (`apply_overrides`; ``warpvdw run --set``).
     Returns:
         `SweepConfig`.
     Raises:
@@ -566,7 +568,42 @@ def load_sweep(path) -> SweepConfig:
     if "\x00" in text:
         raise ConfigError(["not a text file (it holds NUL bytes); allowed: a YAML sweep file "
                            "(see sweeps/*.yaml)"], str(path))
-    return parse_sweep(text, source=str(path), path=str(p))
+    source = str(path)
+    if overrides:
+        text = apply_overrides(text, overrides, source)
+        source += " with --set " + " ".join(f"{k}={v}" for k, v in overrides.items())
+    return parse_sweep(text, source=source, path=str(p))
+
+
+def apply_overrides(text: str, overrides: dict, source: str = "sweep") -> str:
+    """The sweep file's text with ``overrides`` applied: ``key -> value`` for top-level keys
+    (``steps``, ``temperatures``, ...) and ``scene.<field>`` for the scene section. The result
+    (comments dropped) is what `parse_sweep` checks and what the sweep directory keeps.
+    Raises ConfigError for a key that is not a sweep key, naming the allowed ones."""
+    data, problems = _load_yaml(text, source)
+    if problems or not isinstance(data, dict):
+        return text                      # parse_sweep reports what is wrong with the file
+    if isinstance(data.get("scene"), str):
+        data["scene"] = {"name": data["scene"]}
+    bad = []
+    for key, value in overrides.items():
+        top, _, rest = key.partition(".")
+        if top not in SweepFile.model_fields or (rest and top != "scene") or "." in rest:
+            bad.append(f"--set {key}: not a sweep key; allowed: "
+                       f"{', '.join(k for k in SweepFile.model_fields if k != 'scene')} or "
+                       "scene.<field> (e.g. scene.mass)")
+        elif rest:
+            scene = data.setdefault("scene", {})
+            if not isinstance(scene, dict):
+                bad.append(f"--set {key}: the file's scene is not a mapping")
+            else:
+                scene[rest] = value
+        else:
+            data[top] = value
+    if bad:
+        raise ConfigError(bad, source)
+    head = f"# {source} with --set " + " ".join(f"{k}={v}" for k, v in overrides.items())
+    return head + "\n" + yaml.safe_dump(data, sort_keys=False)
 
 
 def validate_scene_parameters(overrides: dict) -> SceneParameters:

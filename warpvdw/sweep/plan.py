@@ -12,7 +12,7 @@ from warpvdw.scenes.parameters import needed_effects
 from warpvdw.scenes.time_step import time_step_for_scene
 from warpvdw.schema import config_hash
 from warpvdw.sweep.config import SweepConfig
-from warpvdw.sweep.resources import BYTES_PER_PARTICLE
+from warpvdw.sweep.resources import BYTES_PER_PARTICLE, estimated_seconds, replica_bytes
 
 #: Default replicas per batch on Warp's (single-threaded) CPU device.
 CPU_BATCH_REPLICAS = 64
@@ -208,3 +208,42 @@ def describe_sweep(cfg: SweepConfig, device: str | None = None, batch_size: int 
             return f"{head}; batches sized at run time on {device or cfg.device}"
     n = len(plan_batches(cfg, size))
     return f"{head} in {n} batch{'es' if n != 1 else ''} (<= {size} replicas a batch{where})"
+
+
+def plan_report(cfg: SweepConfig, device: str, n_workers: int = 1,
+                batch_size: int | None = None) -> str:
+    """What ``warpvdw run --dry-run`` prints: the grid, the step, the batches (replicas,
+    particles, device and host memory each) and the estimated wall time on ``device`` (a
+    resolved Warp device name) with ``n_workers`` CPU worker processes. ``cfg``: its dt
+    resolved (`resolve_time_step`)."""
+    if batch_size is None:
+        batch_size = cfg.batch_size or (cpu_batch_size(cfg, n_workers)
+                                        if n_workers > 1 and not device.startswith("cuda")
+                                        else default_batch_size(cfg.params, device))
+    specs = plan_batches(cfg, batch_size)
+    p = cfg.params
+    dev_bytes, host_bytes = replica_bytes(p)
+    lines = [describe_sweep(cfg, device, batch_size),
+             f"  device: {device}" + (f", {n_workers} worker processes" if n_workers > 1 else ""),
+             f"  step: dt = {p.dt:.4g} ({cfg.dt_rule or 'fixed'}); "
+             f"{p.equilibration_steps} + {p.steps} steps, a sample every {p.sample_every}",
+             f"  particles: {int(p.n_particles)} a replica"
+             + (f", box {' x '.join(f'{L:.4g}' for L in p.box)}" if p.box is not None else ""),
+             f"  {'batch':<18}{'effects':<52}{'replicas':>9}{'particles':>11}"
+             f"{'device GiB':>12}{'host GiB':>10}"]
+    for spec in specs:
+        n = spec.n_points
+        lines.append(f"  {spec.batch_id:<18}{spec.effects:<52}{n:>9}{n * int(p.n_particles):>11}"
+                     f"{n * dev_bytes / 2**30:>12.3g}{n * host_bytes / 2**30:>10.3g}")
+    seconds, source = estimated_seconds(cfg, device, n_workers)
+    lines.append(f"  estimated wall time: {_duration(seconds)} (scaled from {source}; start-up "
+                 "and compilation not included; good to a factor of about 2)")
+    return "\n".join(lines)
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"

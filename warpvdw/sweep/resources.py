@@ -5,8 +5,10 @@ by a MemoryError or a batch of frozen replicas."""
 
 from __future__ import annotations
 
+import math
 import os
 
+from warpvdw.scenes.parameters import needed_effects
 from warpvdw.scenes.time_step import time_step_for_scene
 
 #: Conservative device memory per particle (bytes): every array of a batch, the hash grid and
@@ -79,3 +81,38 @@ def time_step_problems(scene: str, params, temperatures, gradient_coefficients) 
         return []
     return [f"dt: got {params.dt:g}; allowed: dt < {edge:.4g}, the calibrated stability edge of "
             f"{effect} for this grid (dt: auto would take {ts.dt:.4g})"]
+
+
+#: Measured whole-run throughput in neighbour-pair-steps per second (particles x steps x the
+#: mean number of neighbours within the largest support, `mean_neighbours`), and where it was
+#: measured: `estimated_seconds` scales a sweep by it.
+PAIR_STEPS_PER_SECOND = {
+    "cpu": (5.6e6, "sweeps/quick.yaml, 42 s on one core of this project's CPU (2026-12-15)"),
+    "cuda": (5.6e9, "the 2026-12-15 phase-diagram run, 388 s on one H200 "
+                    "(docs/phase_diagram.md)"),
+}
+
+
+def mean_neighbours(scene: str, params, Ms) -> float:
+    """Mean number of particles within the largest support radius of the active terms, at
+    the scene's mean number density (from its box and n_particles, or a quench's
+    mean_density / mass)."""
+    if params.box is not None:
+        number_density = int(params.n_particles) / math.prod(params.box)
+    else:
+        number_density = params.mean_density / params.mass
+    radius = params.physics().max_support(needed_effects(scene, params, Ms))
+    ball = math.pi * radius**2 if params.dim == 2 else 4.0 / 3.0 * math.pi * radius**3
+    return number_density * ball
+
+
+def estimated_seconds(cfg, device: str, n_workers: int = 1) -> tuple[float, str]:
+    """(wall seconds, the measurement it is scaled from) of the whole sweep on ``device``
+    (cpu: ``n_workers`` cores at once), from `PAIR_STEPS_PER_SECOND`: an estimate, good to a
+    factor of about 2 (the neighbour count of a two-phase scene varies along the box)."""
+    kind = "cuda" if str(device).startswith("cuda") else "cpu"
+    rate, source = PAIR_STEPS_PER_SECOND[kind]
+    p = cfg.params
+    steps = p.equilibration_steps + p.steps
+    work = cfg.n_points * int(p.n_particles) * steps * mean_neighbours(cfg.scene, p, cfg.Ms)
+    return work / (rate * (max(1, n_workers) if kind == "cpu" else 1)), source

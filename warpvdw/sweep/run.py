@@ -61,6 +61,7 @@ from warpvdw.sweep.plan import (
     default_batch_size,
     describe_sweep,
     plan_batches,
+    plan_report,
     resolve_time_step,
 )
 from warpvdw.sweep.resources import (
@@ -262,7 +263,8 @@ def run_problems(cfg: SweepConfig, device: str | None = None) -> list[str]:
 
 
 def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | None = None,
-              workers: int | str | None = None, progress: bool = True) -> Summary:
+              workers: int | str | None = None, progress: bool = True,
+              overrides: dict | None = None) -> Summary:
     """Run (or resume) a sweep into ``out_dir``.
 
     Validates the file, refuses a directory holding another sweep, fixes the tiling on the
@@ -283,6 +285,8 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
             a ``cluster:`` section or a scheduler, as if not given. None, and no ``cluster:``
             section: run here, in turn.
         progress: tqdm bars for batches (and, run locally, steps).
+        overrides: ``key -> value`` replacing keys of the file (``--set``; see
+            `warpvdw.sweep.config.apply_overrides`); a resumed run must give the same.
     Returns:
         `Summary`; ``summary.ok`` is False when a batch failed or a replica went unstable.
     Raises:
@@ -290,7 +294,7 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
             locked directory, an unreachable scheduler or a device that is not there.
     """
     t0 = time.monotonic()
-    cfg = load_sweep(sweep_path)
+    cfg = load_sweep(sweep_path, overrides)
     problems = run_problems(cfg, device)
     if problems:
         raise ConfigError(problems, str(sweep_path))
@@ -486,3 +490,18 @@ def _probe_or_error(device):
 # --------------------------------------------------------------------------- open
 
 
+
+
+def dry_run(sweep_path, device: str | None = None, workers: int | str | None = None,
+            overrides: dict | None = None) -> str:
+    """The plan of `run_sweep` with the same arguments (`warpvdw.sweep.plan.plan_report`),
+    checked as a run would check it; nothing is created."""
+    cfg = load_sweep(sweep_path, overrides)
+    problems = run_problems(cfg, device)
+    if problems:
+        raise ConfigError(problems, str(sweep_path))
+    cfg = resolve_time_step(cfg)
+    where = _Where.of(cfg, device, None, workers)
+    probe = _probe_or_error(where.requested)
+    n = where.cpu_workers(probe) if not where.remote else 1
+    return plan_report(cfg, probe["device"], n_workers=n)
