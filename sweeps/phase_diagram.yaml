@@ -51,11 +51,11 @@ scene:
 
 temperatures: [0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15]
 M: [0.0, 1.0]               # M must not move the bulk densities: a check
-replicas: 4
+replicas: 6
 
-equilibration_steps: 8000   # t = 319 at the resolved step: the vapour relaxes slowly
-steps: 16000                # t = 639; the verdicts and averages use the last half
-sample_every: 200           # 81 samples, 41 in the averaging window
+equilibration_steps: 1000   # t = 40 at the resolved step
+steps: 6000                 # t = 239; the verdicts and averages use the last half
+sample_every: 150           # 41 samples, 21 in the averaging window
 integrator: verlet
 dt: auto                    # 0.0399 for this grid (acoustic-limited)
 precision: float32
