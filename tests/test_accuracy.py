@@ -222,7 +222,7 @@ def test_files_and_printout(study):
     for name in ("accuracy.csv", "accuracy.md", "pareto.png", "accuracy.json"):
         assert (out / name).stat().st_size > 0, name
     assert (out / "pareto.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert text.startswith("command: python -m warpvdw.studies.accuracy --out ")
+    assert text.startswith("command: warpvdw accuracy --out ")
     assert "device:  cpu" in text and "observed orders" in text
     cfg = tiny_config()
     with open(out / "accuracy.csv") as f:

@@ -6,7 +6,7 @@
     warpvdw run SWEEP.yaml --out DIR [--device D] [--scheduler ADDRESS | --workers N]
     warpvdw status DIR
     warpvdw analyze DIR --out REPORT_DIR
-    warpvdw bench [benchmark options]      (python -m warpvdw.studies.bench --help)
+    warpvdw bench [benchmark options]      (warpvdw bench --help)
     warpvdw accuracy --out DIR [--quick]   (the accuracy-cost study)
     warpvdw verify --out DIR [--quick]     (physics validation against the exact theory)
 """

@@ -1,7 +1,7 @@
 """Accuracy against cost: what each choice of resolution, integrator, time step and precision
 buys, on reference problems with known answers.
 
-    python -m warpvdw.studies.accuracy --out out/accuracy [--device cpu|cuda|cuda:N] [--quick]
+    warpvdw accuracy --out out/accuracy [--device cpu|cuda|cuda:N] [--quick]
 
 Problems (2D van der Waals fluid, a = 2, b = 0.5, k_b = 1; h = 2.5 unless a setting says so):
 
@@ -810,7 +810,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     words = argv if argv is not None else sys.argv[1:]
-    cmd = "python -m warpvdw.studies.accuracy " + " ".join(shlex.quote(a) for a in words)
+    cmd = "warpvdw accuracy " + " ".join(shlex.quote(a) for a in words)
     print(f"command: {cmd}")
     print(f"device:  {device_description(resolve_device(args.device))}", flush=True)
     result = run_accuracy_study(args.out, device=args.device, quick=args.quick, command=cmd)

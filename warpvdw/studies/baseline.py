@@ -3,7 +3,7 @@
 Same discrete equations as the Warp kernels (docs/equations.md) for the effect sets of
 `warpvdw.studies.bench` (cohesion, capillary, viscosity, conduction, scaling thermostat; 2D or 3D,
 fixed h), velocity Verlet, one replica at a time, float64. It exists to be timed against
-the Warp engine (`python -m warpvdw.studies.bench --baseline`) and is checked against it in
+the Warp engine (`warpvdw bench --baseline`) and is checked against it in
 tests/test_baseline.py so the comparison is like for like.
 """
 

@@ -1,7 +1,7 @@
 """Throughput benchmark: time per step and particle-steps per second of a batch.
 
-    python -m warpvdw.studies.bench --device cpu --shapes 1x400 16x400 64x400
-    python -m warpvdw.studies.bench --device cuda --shapes 1x1048576 256x4096 4096x256 \
+    warpvdw bench --device cpu --shapes 1x400 16x400 64x400
+    warpvdw bench --device cuda --shapes 1x1048576 256x4096 4096x256 \
         --effects full cohesion capillary isothermal --integrators verlet rk4 \
         --precisions float32 float64
 
@@ -158,7 +158,7 @@ def main(argv=None) -> int:
 
 
     device = resolve_device(args.device)
-    cmd = "python -m warpvdw.studies.bench " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    cmd = "warpvdw bench " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     print(f"command: {cmd}")
     print(f"device:  {device_description(device)}")
     header = (f"{'R x N':>14} {'particles':>10} {'effects':>11} {'integ':>6} {'prec':>7} {'mode':>7} "

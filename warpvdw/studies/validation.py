@@ -1,6 +1,6 @@
 """Physical validation of warpvdw against the exact van der Waals results and the paper.
 
-    python -m warpvdw.studies.validation --out DIR [--device cpu|cuda] [--quick]
+    warpvdw verify --out DIR [--device cpu|cuda] [--quick]
 
 Runs, at T = 0.8 (exact binodal rho_l = 1.4573, rho_g = 0.0717, p_sat = 0.0492):
 
@@ -308,7 +308,7 @@ def run_validation(out_dir, device: str | None = None, quick: bool = False,
     exact = coexistence(T_VALIDATE)
     result = dict(
         quick=bool(quick), device=device_description(dev),
-        command="python -m warpvdw.studies.validation --out " + str(out_dir)
+        command="warpvdw verify --out " + str(out_dir)
         + (f" --device {device}" if device else "") + (" --quick" if quick else "")
         + (f" --only {','.join(only)}" if only else ""),
         date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
