@@ -234,7 +234,7 @@ def test_files_and_printout(study):
     assert "# Accuracy-cost study (tiny)" in md and "★" in md
     for metric, (_, title, _) in accuracy.METRICS.items():
         assert f"## {title}" in md
-    assert result["device"].startswith("cpu") and result["command"].startswith("python -m")
+    assert result["device"].startswith("cpu") and result["command"].startswith("warpvdw accuracy")
 
 
 def test_costs_are_per_replica_and_per_time(study):
