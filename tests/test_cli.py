@@ -48,3 +48,22 @@ def test_scene_run_writes_a_dataset(tmp_path):
     assert set(np.unique(ds.status.values)) <= {"ok", "not_separated", "unstable"}
     assert ds.attrs["device"].startswith("cpu") and ds.attrs["warp_version"]
     assert ds.temperature.attrs["units"] and ds.density_histogram.attrs["long_name"]
+
+
+def test_examples_lists_prints_and_copies_without_overwriting(tmp_path, capsys):
+    from pathlib import Path
+
+    assert main(["examples"]) == 0
+    listing = capsys.readouterr().out
+    assert "quick" in listing and "phase_diagram" in listing
+    assert main(["examples", "quick"]) == 0
+    repo_quick = Path(__file__).resolve().parents[1] / "sweeps" / "quick.yaml"
+    assert capsys.readouterr().out == repo_quick.read_text()
+    mine = tmp_path / "quench.yaml"
+    mine.write_text("# my edits\n")
+    assert main(["examples", "--to", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "1 already there" in out and mine.read_text() == "# my edits\n"
+    assert (tmp_path / "quick.yaml").read_text() == repo_quick.read_text()
+    assert main(["examples", "nope"]) == 2
+    assert "allowed: gradient_M, phase_diagram, quench, quick" in capsys.readouterr().err

@@ -41,3 +41,10 @@ def test_a_non_editable_install_inside_another_repository_records_no_commit(tmp_
     assert where.startswith(str(site))            # the installed copy was the one imported
     assert commit != theirs and theirs not in commit
     assert commit == "unknown"
+    # the example sweep files travel with the installed package (`warpvdw examples`)
+    names = subprocess.run([sys.executable, "-c", "from warpvdw.examples import example_names, "
+                            "example_text; print(example_names()); print(example_text('quick')"
+                            ".splitlines()[0])"], cwd=other,
+                           env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"},
+                           capture_output=True, text=True, timeout=120).stdout
+    assert "'phase_diagram', 'quench', 'quick'" in names and "# quick.yaml" in names

@@ -185,6 +185,34 @@ def cmd_run(args) -> int:
     return 0 if summary.ok else 1
 
 
+def cmd_examples(args) -> int:
+    from warpvdw.examples import copy_examples, example_names, example_text
+
+    try:
+        if args.to is None and not args.names:
+            for name in example_names():
+                first = example_text(name).splitlines()[0].lstrip("# ")
+                print(f"{name:<16}{first.split(': ', 1)[-1]}")
+            print("copy them out: warpvdw examples [NAME ...] --to DIR")
+            return 0
+        if args.to is None:
+            for name in args.names:
+                print(example_text(name), end="")
+            return 0
+        written = copy_examples(args.names, Path(args.to))
+    except KeyError as exc:
+        raise UsageError(exc.args[0]) from None
+    except OSError as exc:
+        raise UsageError(f"--to {args.to}: {exc.strerror or exc}; allowed: a folder you can "
+                         "write to") from None
+    for path in written:
+        print(path)
+    kept = len(args.names or example_names()) - len(written)
+    if kept:
+        print(f"({kept} already there, left as they were)")
+    return 0
+
+
 def cmd_status(args) -> int:
     from warpvdw.sweep.directory import sweep_status
 
@@ -261,6 +289,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true")
     device_arg(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("examples", help="list the shipped sweep files, print one, or copy them out")
+    p.add_argument("names", nargs="*", metavar="NAME", help="example names (default: all)")
+    p.add_argument("--to", default=None, metavar="DIR",
+                   help="copy into DIR (files already there are kept)")
+    p.set_defaults(func=cmd_examples)
 
     p = sub.add_parser("status", help="finished, failed and pending batches of a sweep directory")
     p.add_argument("dir")
