@@ -13,6 +13,7 @@
 
 import argparse
 import dataclasses
+import logging
 import sys
 import warnings
 from pathlib import Path
@@ -244,6 +245,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="warpvdw", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"warpvdw {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="more log messages (-v: each batch as it ends, -vv: debug)")
+    parser.add_argument("-q", "--log-quiet", action="count", default=0,
+                        help="fewer log messages (-q: errors only, no warnings)")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("theory", help="exact van der Waals critical point, spinodal and coexistence")
@@ -325,6 +330,7 @@ def main(argv=None) -> int:
     warnings.formatwarning = _one_line_warning
     parser = build_parser()
     args = parser.parse_args(argv)
+    _configure_logging(args.verbose - args.log_quiet)
     if getattr(args, "device", None) is not None:
         from warpvdw.engine.device import resolve_device
 
@@ -346,9 +352,25 @@ def main(argv=None) -> int:
         return 2
 
 
+def _configure_logging(verbosity: int) -> None:
+    """The ``warpvdw`` loggers and Python warnings on stderr, one line each: warnings and
+    errors by default, errors only at ``verbosity`` < 0, info at 1, debug at >= 2."""
+    level = {-1: logging.ERROR, 0: logging.WARNING, 1: logging.INFO}.get(
+        max(-1, min(verbosity, 2)), logging.DEBUG)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    for name in ("warpvdw", "py.warnings"):
+        log = logging.getLogger(name)
+        log.handlers[:] = [handler]
+        log.setLevel(level)
+        log.propagate = False
+    logging.captureWarnings(True)
+
+
 def _one_line_warning(message, category, filename, lineno, line=None) -> str:
-    """Warnings as one line on the command line (the source line means nothing to a user)."""
-    return f"warning: {message}\n"
+    """Warnings as one line on the command line (the source line means nothing to a user);
+    the log handler ends the line."""
+    return f"warning: {message}"
 
 
 class UsageError(ValueError):

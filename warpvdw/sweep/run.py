@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import logging
 import os
 import time
 import traceback
@@ -68,6 +69,8 @@ from warpvdw.sweep.resources import (
     memory_problems,
     time_step_problems,
 )
+
+log = logging.getLogger(__name__)
 
 # --------------------------------------------------------------------------- tiling
 
@@ -169,7 +172,9 @@ def _run_local(cfg, specs, out, device, progress) -> list[dict]:
     try:
         for spec in specs:
             bar.set_postfix_str(f"{spec.n_points} replicas, {spec.effects.count('+') + 1} effects")
+            t0 = time.monotonic()
             res = _batch_task(cfg, spec, str(out), device=device, progress=progress)
+            _log_batch(spec, res, time.monotonic() - t0)
             results.append(res)
             if res["state"] == "failed":
                 bar.write(f"batch {spec.batch_id} failed: {res['reason']}")
@@ -177,6 +182,13 @@ def _run_local(cfg, specs, out, device, progress) -> list[dict]:
     finally:
         bar.close()
     return results
+
+
+def _log_batch(spec, res: dict, seconds: float | None) -> None:
+    took = f" in {seconds:.1f} s" if seconds is not None else ""
+    log.info("batch %s (%d replicas, T %s, M %s) %s%s", spec.batch_id, spec.n_points,
+             "/".join(f"{t:g}" for t in spec.temperatures), "/".join(f"{m:g}" for m in spec.Ms),
+             res["state"], took)
 
 
 @contextlib.contextmanager
@@ -239,6 +251,7 @@ def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus)
                 res = record_failure(out, spec, f"{type(exc).__name__}: {exc}", tb, device)
             if res["state"] == "failed":
                 bar.write(f"batch {spec.batch_id} failed: {res['reason']}")
+            _log_batch(spec, res, None)
             results.append(res)
             bar.update(1)
     except BaseException:
