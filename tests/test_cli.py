@@ -71,16 +71,20 @@ def test_examples_lists_prints_and_copies_without_overwriting(tmp_path, capsys):
 
 def test_log_levels_v_and_q(tmp_path, capsys):
     """-v logs each batch as it ends; -q keeps warnings off stderr; the default shows them."""
+    import warnings
+
     from conftest import TINY_SWEEP
 
     sweep = tmp_path / "tiny.yaml"
     sweep.write_text(TINY_SWEEP)     # its averaging window is short: run warns about it
-    assert main(["-v", "run", str(sweep), "--out", str(tmp_path / "a"), "--quiet",
-                 "--workers", "1"]) == 0
-    err = capsys.readouterr().err
-    assert err.count("finished") == 4 and "batch " in err            # 4 batches
-    assert "warning: " in err and "\n\n" not in err
-    assert main(["-q", "run", str(sweep), "--out", str(tmp_path / "b"), "--quiet",
-                 "--workers", "1"]) == 0
-    err = capsys.readouterr().err
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")     # not once per session: every run warns
+        assert main(["-v", "run", str(sweep), "--out", str(tmp_path / "a"), "--quiet",
+                     "--workers", "1"]) == 0
+        err = capsys.readouterr().err
+        assert err.count("finished") == 4 and "batch " in err            # 4 batches
+        assert "warning: " in err and "\n\n" not in err
+        assert main(["-q", "run", str(sweep), "--out", str(tmp_path / "b"), "--quiet",
+                     "--workers", "1"]) == 0
+        err = capsys.readouterr().err
     assert "warning" not in err and "finished" not in err
