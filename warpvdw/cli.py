@@ -364,6 +364,9 @@ def _configure_logging(verbosity: int) -> None:
         log.handlers[:] = [handler]
         log.setLevel(level)
         log.propagate = False
+    # off, then on: a second main() in one process (tests, notebooks) must capture again even
+    # when something restored warnings.showwarning in between
+    logging.captureWarnings(False)
     logging.captureWarnings(True)
 
 
