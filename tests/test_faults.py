@@ -55,7 +55,8 @@ def test_out_must_be_a_writable_directory(tmp_path, capsys):
                 ["scene", "quench", "--out", str(afile)],
                 ["run", str(sweep), "--out", "/proc/warpvdw-test"]):
         code, _, err = run_cli(cmd, capsys)
-        assert code == 2 and err.startswith("error: --out:") and "Traceback" not in err
+        last = err.strip().splitlines()[-1]              # after the file's own warnings
+        assert code == 2 and last.startswith("error: --out:") and "Traceback" not in err
     assert afile.read_text() == "keep me"
 
 
