@@ -32,6 +32,7 @@ except ImportError:  # pragma: no cover
 import xarray as xr  # noqa: E402
 
 from warpvdw.analysis.report import analyze  # noqa: E402
+from warpvdw.schema import decode_dataset  # noqa: E402
 
 
 def _parse_chunks(text: str | None):
@@ -45,7 +46,8 @@ def _parse_chunks(text: str | None):
 
 
 def open_dataset(path: str, chunks=None) -> xr.Dataset:
-    """Open a sweep directory or netCDF file lazily (dask-backed)."""
+    """Open a sweep directory or netCDF file lazily (dask-backed); files in the package's CF
+    form (batch files, a consolidated sweep) are decoded (`warpvdw.schema.decode_dataset`)."""
     chunks = chunks or {}
     if os.path.isdir(path):
         if os.path.exists(os.path.join(path, "manifest.json")):
@@ -57,8 +59,8 @@ def open_dataset(path: str, chunks=None) -> xr.Dataset:
             raise SystemExit(f"no *.nc files in {path}")
         return xr.open_mfdataset(files, combine="by_coords", chunks=chunks or None,
                                  data_vars="minimal", coords="minimal", compat="override",
-                                 join="outer")
-    return xr.open_dataset(path, chunks=chunks)
+                                 join="outer", preprocess=decode_dataset)
+    return decode_dataset(xr.open_dataset(path, chunks=chunks))
 
 
 def main(argv=None) -> int:

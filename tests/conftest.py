@@ -68,3 +68,31 @@ def die_after_checkpoint(monkeypatch, error, at: int | None = None):
 
     monkeypatch.setattr(runner.RunCheckpoint, "save", save_then_die)
     return lambda: monkeypatch.setattr(runner.RunCheckpoint, "save", real)
+
+
+def cf_check(path, tmp_dir):
+    """The IOOS compliance-checker's CF-1.8 verdict on a netCDF file, as its command line
+    ``compliance-checker --test=cf:1.8 FILE`` gives it (exit 0 when it passes, with the
+    default criteria "normal": every high and medium priority check).
+
+    Returns:
+        (passed, problems): whether it passes and raised no error, and one line per failed
+        high or medium priority check.
+    """
+    import json
+    from pathlib import Path
+
+    from compliance_checker.runner import CheckSuite, ComplianceChecker
+
+    CheckSuite().load_all_available_checkers()
+    report = Path(tmp_dir) / f"{Path(path).name}.cf.json"
+    passed, errors = ComplianceChecker.run_checker(str(path), ["cf:1.8"], 0, "normal",
+                                                   output_filename=str(report),
+                                                   output_format="json")
+    result = json.loads(report.read_text())["cf:1.8"]
+    problems = [f"{item['name']}: {msg}"
+                for key in ("high_priorities", "medium_priorities")
+                for item in result.get(key, []) if item["value"][0] != item["value"][1]
+                for msg in item["msgs"]]
+    return bool(passed) and not errors, problems
+

@@ -220,7 +220,8 @@ def test_tiny_slab_run_through_run_scene():
         assert ds[name].dims == ("temperature", "M", "replica", "x_bin")
         assert np.all(np.isfinite(ds[name].values))
     assert ds.sizes["x_bin"] == 128 and 0 < ds.x_bin.min() < ds.x_bin.max() < 1
-    assert ds.density_profile.attrs["units"] == "mass / volume"
+    assert ds.density_profile.attrs["units"] == "1"            # CF: reduced units are numbers
+    assert ds.density_profile.attrs["reduced_units"] == "mass / length^d"
     # a dense slab in the middle of the profile, vapour at the edges
     prof = ds.density_profile.isel(temperature=0, M=0, replica=0).values
     assert prof[60:68].mean() > 1.2 and prof[:8].mean() < 0.4

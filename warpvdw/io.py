@@ -7,6 +7,7 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import xarray as xr
 
 
@@ -32,12 +33,36 @@ def prepare_output_dir(path, option: str = "--out") -> Path:
 
 
 def _encodable(ds: xr.Dataset) -> xr.Dataset:
-    """Object (string) variables become fixed strings netCDF4 stores as variable-length str."""
+    """The encoding every netCDF file of the package gets (CF-1.8, whatever it holds):
+
+    - object (string) variables as netCDF variable-length strings (dask-backed ones are
+      computed first: they are per-point labels, and a lazy ``astype(str)`` would truncate);
+    - 64-bit integers as int32 (CF 2.2 has no 64-bit type); a value that does not fit
+      raises ValueError instead of wrapping;
+    - no ``_FillValue`` on coordinate variables and bounds variables (CF 2.5.1, 7.1).
+    """
     ds = ds.copy()
-    for name, var in ds.variables.items():
+    bounds = {str(v.attrs["bounds"]) for v in ds.variables.values() if "bounds" in v.attrs}
+    for name, var in list(ds.variables.items()):
         if var.dtype == object:
-            ds[name] = var.astype(str)
+            ds[name] = var.compute().astype(str)
+        elif var.dtype.kind in "iu" and var.dtype.itemsize > 4:
+            ds[name] = _as_int32(name, var)
+    for name in set(ds.dims) & set(ds.variables) | bounds & set(ds.variables):
+        ds.variables[name].encoding["_FillValue"] = None
     return ds
+
+
+def _as_int32(name: str, var: xr.Variable) -> xr.Variable:
+    """``var`` (64-bit integers) as int32, refused when a value lies outside int32's range."""
+    info = np.iinfo(np.int32)
+    if var.size:
+        lo, hi = int(var.min().values), int(var.max().values)
+        if lo < info.min or hi > info.max:
+            raise ValueError(f"{name}: values {lo}..{hi} do not fit the int32 a CF file holds")
+    out = var.astype(np.int32)
+    out.encoding = {k: v for k, v in var.encoding.items() if k != "dtype"}
+    return out
 
 
 @contextlib.contextmanager

@@ -10,6 +10,7 @@ import os
 import numpy as np
 import xarray as xr
 
+from warpvdw import units as U
 from warpvdw.analysis import figures as F
 from warpvdw.analysis.critical import critical_point_fits
 from warpvdw.analysis.tables import (
@@ -26,11 +27,13 @@ from warpvdw.analysis.tables import (
     exact_critical_point,
     histogram_peaks,
 )
+from warpvdw.io import write_dataset_atomic
 from warpvdw.scenes.coexistence import (
     STATUS_VALUES,
     VAPOUR_RESOLUTION,
     VAPOUR_STATUS_VALUES,
 )
+from warpvdw.schema import CONVENTIONS, REFERENCES, history_line
 
 
 def format_estimate(v, e=None, digits: int = 4, missing: str = "–") -> str:
@@ -191,16 +194,22 @@ def _write_tables(p: _Products, out_dir: str, paths: dict) -> None:
 
 
 def _write_derived(p: _Products, attrs: dict, out_dir: str, paths: dict) -> None:
+    """derived.nc (CF-1.8, written atomically): every table of ``p`` on the (temperature, M
+    [, density_bin]) grid, the critical-point fits and the width exponents as attributes."""
     parts = [p.table]
     if p.hist is not None:
         parts += [p.hist, histogram_peaks(p.hist)]
     if p.itab is not None:
-        parts.append(p.itab.drop_attrs() if hasattr(p.itab, "drop_attrs") else p.itab)
+        itab = p.itab.copy()
+        itab.attrs = {}      # the fit's attributes are set below (variables keep theirs)
+        parts.append(itab)
     if p.therm is not None:
         parts.append(p.therm)
     derived = xr.merge(parts, combine_attrs="drop_conflicts", compat="override")
     derived.attrs = {k: attrs[k] for k in PROVENANCE_ATTRS if k in attrs}
-    derived.attrs["title"] = "warpvdw sweep analysis: derived quantities"
+    derived.attrs.update(title="warpvdw sweep analysis: derived quantities",
+                         Conventions=CONVENTIONS, references=REFERENCES, comment=U.SYSTEM,
+                         history=history_line("warpvdw analyze", str(attrs.get("history", ""))))
     Tc_ex, rhoc_ex, pc_ex = exact_critical_point()
     derived.attrs.update(T_c_exact=Tc_ex, rho_c_exact=rhoc_ex, p_c_exact=pc_ex)
     for f in p.fits:
@@ -214,7 +223,7 @@ def _write_derived(p: _Products, attrs: dict, out_dir: str, paths: dict) -> None
                 derived.attrs[k] = v
     _sanitize_attrs(derived)
     nc = os.path.join(out_dir, "derived.nc")
-    derived.to_netcdf(nc)
+    write_dataset_atomic(derived, nc)
     paths["derived_nc"] = nc
 
 

@@ -29,6 +29,7 @@ import numpy as np
 import xarray as xr
 
 from warpvdw import eos
+from warpvdw import units as U
 from warpvdw.scenes.coexistence import (
     STATUS_VALUES,
     VAPOUR_RESOLUTION,
@@ -50,8 +51,9 @@ __all__ = [
 
 
 REPLICA = "replica"
-DENSITY_UNITS_DEFAULT = "reduced (m / l^d)"
-TEMPERATURE_UNITS_DEFAULT = "reduced (k_B T / epsilon)"
+#: Unit attributes of a density and a temperature when the sweep's variables carry none.
+DENSITY_UNITS_DEFAULT = U.DENSITY
+TEMPERATURE_UNITS_DEFAULT = U.TEMPERATURE
 
 #: Global attributes of the sweep dataset that are carried into derived products.
 PROVENANCE_ATTRS = ("warpvdw_version", "git_commit", "config_hash", "warp_version",
@@ -165,20 +167,25 @@ def _compute(*objs):
         return dask.compute(*objs)
 
 
-def _density_units(ds: xr.Dataset) -> str:
+def _density_units(ds: xr.Dataset) -> dict:
+    """The unit attributes (`warpvdw.units.UNIT_KEYS`) of the sweep's densities."""
     for name in ("rho_liquid", "density_bin"):
         if name in ds.variables and "units" in ds[name].attrs:
-            return str(ds[name].attrs["units"])
-    return DENSITY_UNITS_DEFAULT
+            return U.unit_attrs(ds[name].attrs)
+    return dict(DENSITY_UNITS_DEFAULT)
 
 
 def _replica_dim(ds) -> str:
     return REPLICA
 
 
-def _set(da: xr.DataArray, units: str | None, long_name: str, **extra) -> xr.DataArray:
+def _set(da: xr.DataArray, units: str | dict | None, long_name: str, **extra) -> xr.DataArray:
+    """``da`` with only ``long_name``, its units (a CF unit string, or unit attributes as
+    `warpvdw.units` gives them) and ``extra`` as attributes."""
     attrs = {"long_name": long_name}
-    if units is not None:
+    if isinstance(units, dict):
+        attrs.update(units)
+    elif units is not None:
         attrs["units"] = units
     attrs.update(extra)
     da.attrs = attrs
@@ -270,7 +277,7 @@ def _coexistence_lazy(ds: xr.Dataset) -> xr.Dataset:
 
 
 def _finish_coexistence(table: xr.Dataset, ds_attrs: dict) -> xr.Dataset:
-    units = table["rho_liquid"].attrs.get("units", DENSITY_UNITS_DEFAULT)
+    units = U.unit_attrs(table["rho_liquid"].attrs, DENSITY_UNITS_DEFAULT)
     T = table["temperature"]
     g, l = exact_binodal(T.values)
     table["rho_gas_exact"] = _set(xr.DataArray(g, coords={"temperature": T}, dims=("temperature",)),
@@ -301,7 +308,7 @@ def _finish_coexistence(table: xr.Dataset, ds_attrs: dict) -> xr.Dataset:
                    "the replicas' time-block errors, _err the larger of the two",
     })
     if "temperature" in table.coords and "units" not in table["temperature"].attrs:
-        table["temperature"].attrs.update(units=TEMPERATURE_UNITS_DEFAULT,
+        table["temperature"].attrs.update(**TEMPERATURE_UNITS_DEFAULT,
                                           long_name="thermostat target temperature")
     return table
 
@@ -391,10 +398,10 @@ def _histogram_lazy(ds: xr.Dataset) -> xr.Dataset:
     n = use.sum(r)
     mean = h.where(use).mean(r, skipna=True).where(n >= 1)
     out = xr.Dataset({
-        "density_histogram_mean": _set(mean, h.attrs.get("units", "1 / (" + _density_units(ds) + ")"),
+        "density_histogram_mean": _set(mean, U.unit_attrs(h.attrs, U.INVERSE_DENSITY),
                                        "replica-mean normalised probability density of "
                                        "per-particle densities (status ok or not_separated)"),
-        "n_histograms": _set(n.astype("int64"), "1", "number of replica histograms averaged"),
+        "n_histograms": _set(n.astype("int32"), "1", "number of replica histograms averaged"),
     })
     return out
 
@@ -454,7 +461,7 @@ def histogram_peaks(hist: xr.Dataset | xr.DataArray, rho_split: float | None = N
         dims = [d for d in h.transpose(..., "density_bin").dims if d != "density_bin"]
         out[name] = _set(xr.DataArray(peak, dims=dims,
                                       coords={d: h[d] for d in dims if d in h.coords}),
-                         h["density_bin"].attrs.get("units", DENSITY_UNITS_DEFAULT),
+                         U.unit_attrs(h["density_bin"].attrs, DENSITY_UNITS_DEFAULT),
                          f"density of the most probable bin {'below' if 'gas' in name else 'above'}"
                          f" rho = {rho_split:.6g}")
     return xr.Dataset(out)
@@ -469,7 +476,7 @@ def _interface_lazy(ds: xr.Dataset) -> xr.Dataset | None:
         return None
     r = _replica_dim(ds)
     units = _density_units(ds)
-    wunits = ds["interface_width"].attrs.get("units", "reduced (l)")
+    wunits = U.unit_attrs(ds["interface_width"].attrs, U.LENGTH)
     valid = _ok_mask(ds, "interface_width")
     w = ds["interface_width"].where(valid)
     n = valid.sum(r)
@@ -478,7 +485,7 @@ def _interface_lazy(ds: xr.Dataset) -> xr.Dataset | None:
     out["interface_width"] = _set(m, wunits, "mean tanh-profile interface width w "
                                   "(rho = (rl+rg)/2 - (rl-rg)/2 tanh((x-x0)/w), w = 2/kappa)")
     out["interface_width_se"] = _set(se, wunits, "standard error of the mean interface width")
-    out["n_interface"] = _set(n.astype("int64"), "1", "number of replicas with a fitted interface")
+    out["n_interface"] = _set(n.astype("int32"), "1", "number of replicas with a fitted interface")
     # profile densities: prefer the profile fit, else the coexistence estimates
     lname = "rho_liquid_profile" if "rho_liquid_profile" in ds else "rho_liquid"
     gname = "rho_gas_profile" if "rho_gas_profile" in ds else "rho_gas"
@@ -493,8 +500,8 @@ def _interface_lazy(ds: xr.Dataset) -> xr.Dataset | None:
     Mda = ds["M"].astype(float)
     gsg = (Mda * drho ** 2 / (3.0 * w)).where(dens_ok)
     m, se = _mean_se(gsg, nd, r)
-    gunits = ds["surface_tension"].attrs.get("units", "reduced (epsilon / l^(d-1))") \
-        if "surface_tension" in ds else "reduced (epsilon / l^(d-1))"
+    gunits = U.unit_attrs(ds["surface_tension"].attrs if "surface_tension" in ds else {},
+                          U.SURFACE_TENSION)
     out["surface_tension_sg"] = _set(m, gunits, "square-gradient surface tension "
                                      "M (rho_l - rho_g)^2 / (3 w) from the measured profile, "
                                      "replica mean")
@@ -511,7 +518,7 @@ def _interface_lazy(ds: xr.Dataset) -> xr.Dataset | None:
         m, se = _mean_se(ds[name].where(vs), ns, r)
         out[name] = _set(m, gunits, f"mean {what}")
         out[name + "_se"] = _set(se, gunits, f"standard error of the mean {what}")
-        out["n_" + name] = _set(ns.astype("int64"), "1", f"number of replicas with a {name}")
+        out["n_" + name] = _set(ns.astype("int32"), "1", f"number of replicas with a {name}")
     return xr.Dataset(out)
 
 
@@ -620,7 +627,7 @@ def fit_interface_width(itable: xr.Dataset, min_points: int = 2) -> xr.Dataset:
              "width_fit_chi2_red")
     res = {k: np.full(nT, np.nan) for k in names}
     res["width_amplitude_sqrt"] = np.full(nT, np.nan)
-    nM = np.zeros(nT, dtype="int64")
+    nM = np.zeros(nT, dtype="int32")
     pooled = []  # (temperature index, M, w, sigma)
     for i in range(nT):
         m = np.isfinite(W[i]) & (W[i] > 0) & np.isfinite(Mv) & (Mv > 0)
@@ -676,7 +683,7 @@ def fit_interface_width(itable: xr.Dataset, min_points: int = 2) -> xr.Dataset:
             pass
 
     T = itable["temperature"]
-    wunits = itable["interface_width"].attrs.get("units", "reduced (l)")
+    wunits = itable["interface_width"].attrs.get("reduced_units", "length")
     out = xr.Dataset(coords={"temperature": T})
     out["width_exponent"] = _set(xr.DataArray(res["width_exponent"], dims="temperature", coords={"temperature": T}), "1",
                                  "exponent p of the fit w = c M^p (square-gradient theory: 1/2)")
@@ -712,11 +719,11 @@ def _thermal_lazy(ds: xr.Dataset, tail_fraction: float) -> xr.Dataset | None:
     per_rep = Tm.mean("time", skipna=True)
     n = np.isfinite(per_rep).sum(r)
     m, se = _mean_se(per_rep, n, r)
-    tunits = ds["temperature"].attrs.get("units", TEMPERATURE_UNITS_DEFAULT)
+    tunits = U.unit_attrs(ds["temperature"].attrs, TEMPERATURE_UNITS_DEFAULT)
     out["mean_temperature_tail"] = _set(m, tunits, f"time average over the last {tail_fraction:g} "
                                         "of the run of the mean particle temperature, replica mean")
     out["mean_temperature_tail_se"] = _set(se, tunits, "standard error over replicas")
-    out["n_time_series"] = _set(n.astype("int64"), "1", "replicas with a temperature time series")
+    out["n_time_series"] = _set(n.astype("int32"), "1", "replicas with a temperature time series")
     if "total_energy" in ds and "thermostat_work" in ds:
         # E - W_thermostat is conserved (thermostat work is cumulative, energy added)
         c = ds["total_energy"] - ds["thermostat_work"]

@@ -70,6 +70,7 @@ import numpy as np
 from scipy.optimize import curve_fit
 from scipy.spatial import cKDTree
 
+from warpvdw import units as U
 from warpvdw.engine.kernels import lucy_normalisation
 from warpvdw.eos import VanDerWaals
 from warpvdw.scenes.measurement import Measurement
@@ -623,42 +624,40 @@ class SlabObserver:
         V = float(np.prod(box))
         gamma = surface_tension_from_tensor(vir, box)
         gamma_f = surface_tension_from_tensor(fld, box)
-        dens = "mass / volume"
-        gunits = "reduced energy / length^(d-1)"
-        pu = "reduced pressure (energy / volume)"
+        dens, gunits, pu = U.DENSITY, U.SURFACE_TENSION, U.PRESSURE
         half = "second half of the samples"
         out = {
             "density_profile": Measurement(prof, ("x_bin",), coords, dict(
                 long_name=f"y-averaged SPH mass-density field rho(x), recentred on the slab, "
-                          f"mean over the {half}", units=dens)),
+                          f"mean over the {half}", **dens)),
             "pressure_normal_profile": Measurement(pn, ("x_bin",), coords, dict(
                 long_name=f"P_xx(x) of the per-particle virial (pairs split half-half), mean "
-                          f"over the {half}", units=pu)),
+                          f"over the {half}", **pu)),
             "pressure_tangential_profile": Measurement(pt, ("x_bin",), coords, dict(
                 long_name=f"transverse P_yy(x) of the per-particle virial, mean over the {half}",
-                units=pu)),
+                **pu)),
             "rho_liquid_profile": Measurement(col("rho_liquid"), attrs=dict(
-                long_name="liquid density rho_l of the eq. (4) fit to density_profile", units=dens)),
+                long_name="liquid density rho_l of the eq. (4) fit to density_profile", **dens)),
             "rho_gas_profile": Measurement(col("rho_gas"), attrs=dict(
-                long_name="vapour density rho_g of the eq. (4) fit to density_profile", units=dens)),
+                long_name="vapour density rho_g of the eq. (4) fit to density_profile", **dens)),
             "interface_width": Measurement(col("width"), attrs=dict(
                 long_name="interface width w = 2/kappa of the eq. (4) tanh fit "
                           "rho_g + (rho_l-rho_g)/2 [tanh((x-x1)/w) - tanh((x-x2)/w)]",
-                units="reduced length")),
+                **U.LENGTH)),
             "interface_width_err": Measurement(col("width_err"), attrs=dict(
                 long_name="1-sigma fit uncertainty of interface_width (curve_fit covariance)",
-                units="reduced length")),
+                **U.LENGTH)),
             "surface_tension": Measurement(gamma, attrs=dict(
                 long_name="surface tension (V_xx - V_yy) / (2 L_y) = 1/2 int (P_N - P_T) dx from "
                           f"the exact pair virial of the discrete equations, mean over the {half}",
-                units=gunits, method="Kirkwood-Buff / Irving-Kirkwood (pair virial + kinetic)")),
+                **gunits, method="Kirkwood-Buff / Irving-Kirkwood (pair virial + kinetic)")),
             "surface_tension_field": Measurement(gamma_f, attrs=dict(
                 long_name="surface tension from the local SPH field P = P^h + P^H with volume "
                           "weights m/rho, m/rhobar (capillary square-gradient part only)",
-                units=gunits)),
+                **gunits)),
             "pressure_normal": Measurement(vir[:, 0, 0] / V, attrs=dict(
                 long_name=f"normal pressure P_N = V_xx / volume (the mechanical coexistence "
-                          f"pressure), mean over the {half}", units=pu)),
+                          f"pressure), mean over the {half}", **pu)),
         }
         return out
 
@@ -737,35 +736,35 @@ class DropletObserver:
             v = np.full((R, 7), np.nan)
         radius, p_in, p_out, pf_in, pf_out, rho_in, rho_out = v.T
         what = "droplet" if self.inner == "dense" else "bubble"
-        pu = "reduced pressure (energy / volume)"
+        pu = U.PRESSURE
         half = "mean over the second half of the samples"
         jump = p_in - p_out
         return {
             "radius": Measurement(radius, attrs=dict(
                 long_name=f"{what} radius sqrt(A/pi), A the area where the SPH density field is "
                           f"{'above' if self.inner == 'dense' else 'below'} the midpoint of the "
-                          f"inside and outside densities, {half}", units="reduced length")),
+                          f"inside and outside densities, {half}", **U.LENGTH)),
             "pressure_inside": Measurement(p_in, attrs=dict(
                 long_name=f"mean pressure tr(P)/d of the per-particle virial within R/2 of the "
-                          f"{what} centre, {half}", units=pu)),
+                          f"{what} centre, {half}", **pu)),
             "pressure_outside": Measurement(p_out, attrs=dict(
                 long_name=f"mean pressure tr(P)/d of the per-particle virial beyond 1.5 R of the "
-                          f"{what} centre, {half}", units=pu)),
+                          f"{what} centre, {half}", **pu)),
             "pressure_jump": Measurement(jump, attrs=dict(
                 long_name="pressure_inside - pressure_outside (2D Laplace law: gamma / R)",
-                units=pu)),
+                **pu)),
             "laplace_tension": Measurement(jump * radius, attrs=dict(
                 long_name="pressure_jump x radius: the surface tension the 2D Laplace law "
-                          "implies", units="reduced energy / length")),
+                          "implies", **U.LINE_TENSION_2D)),
             "pressure_jump_field": Measurement(pf_in - pf_out, attrs=dict(
                 long_name="pressure jump from the local SPH field (m/rho P^h + m/rhobar P^H)",
-                units=pu)),
+                **pu)),
             "rho_inside": Measurement(rho_in, attrs=dict(
                 long_name=f"mean SPH density field within R/2 of the {what} centre, {half}",
-                units="mass / volume")),
+                **U.DENSITY)),
             "rho_outside": Measurement(rho_out, attrs=dict(
                 long_name=f"mean SPH density field beyond 1.5 R of the {what} centre, {half}",
-                units="mass / volume")),
+                **U.DENSITY)),
         }
 
 
@@ -802,10 +801,10 @@ class QuenchObserver:
             "domain_size": Measurement(stack(self.values), ("time",), attrs=dict(
                 long_name=what + ", Poisson shot noise of the particles subtracted (unbiased; NaN "
                                  "while no structure stands above the noise)",
-                units="reduced length")),
+                **U.LENGTH)),
             "domain_size_raw": Measurement(stack(self.raw), ("time",), attrs=dict(
                 long_name=what + ", shot noise not subtracted (smooth, biased low)",
-                units="reduced length")),
+                **U.LENGTH)),
         }
 
 

@@ -41,7 +41,7 @@ from warpvdw.scenes.measurement import Measurement
 from warpvdw.scenes.measurements import observers_for
 from warpvdw.scenes.parameters import SceneParameters, needed_effects
 from warpvdw.scenes.time_step import time_step_for_scene
-from warpvdw.schema import ATTRS, now, provenance
+from warpvdw.schema import ATTRS, history_line, now, provenance
 from warpvdw.timeseries import averaging_window_start
 
 __all__ = ["DamagedCheckpoint", "Measurement", "RunCheckpoint", "run_scene"]
@@ -182,6 +182,10 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     ds.attrs.update(scene=scene, effects=block.effects.label(), integrator=params.integrator,
                     precision=params.precision, n_particles=params.n_particles,
                     box=" ".join(f"{L:.6g}" for L in batch.box))
+    nT, nM, nR = block.shape
+    ds.attrs.update(title=f"warpvdw {scene}: {nT} temperatures x {nM} M x {nR} replicas",
+                    history=history_line(f"run_scene {scene}, {block.size} replicas on "
+                                         f"{batch.device}"))
     # wall seconds by phase, summed over resumed segments (start-up and writing not included)
     ds.attrs.update({f"seconds_{k}": round(v, 3) for k, v in loop["seconds"].items()})
     if ckpt is not None:

@@ -14,7 +14,7 @@ import numpy as np
 from warpvdw.engine.device import resolve_device
 from warpvdw.io import write_dataset_atomic, write_json_atomic
 from warpvdw.scenes import runner as _runner
-from warpvdw.schema import ATTRS
+from warpvdw.schema import ATTRS, encode_dataset, history_line
 from warpvdw.sweep.config import SweepConfig
 from warpvdw.sweep.directory import (
     _verdict_counts,
@@ -31,7 +31,8 @@ def run_batch(cfg: SweepConfig, spec: BatchSpec, out_dir, device: str | None = N
     The file is `run_scene`'s dataset over (temperature, M, replica[, density_bin | time])
     with the replica coordinate set to the batch's absolute replica indices and provenance
     attributes added: ``batch_id``, ``sweep_hash``, ``sweep_file_text``, ``sweep_file_sha256``,
-    ``replica_start``, ``replica_stop`` and ``complete = 1``.
+    ``replica_start``, ``replica_stop``, ``complete = 1``, a ``title`` and a ``history`` line;
+    written in its CF-1.8 form (`warpvdw.schema.encode_dataset`).
 
     Returns:
         small summary: ``{"batch_id", "state": "finished", "seconds", "n_points",
@@ -58,14 +59,18 @@ def run_batch(cfg: SweepConfig, spec: BatchSpec, out_dir, device: str | None = N
     if ds.attrs.get("config_hash") != spec.batch_id:
         raise RuntimeError(f"batch {spec.batch_id}: the dataset's config_hash "
                            f"{ds.attrs.get('config_hash')!r} does not match its batch id")
-    ds.attrs.update(batch_id=spec.batch_id, sweep_hash=cfg.sweep_hash,
-                    sweep_file=Path(cfg.path).name if cfg.path else "",
+    sweep_file = Path(cfg.path).name if cfg.path else ""
+    ds.attrs.update(title=f"warpvdw sweep {cfg.sweep_hash}, batch {spec.batch_id}: "
+                          f"{cfg.scene}, {spec.n_points} points",
+                    history=history_line(f"warpvdw run {sweep_file}: batch {spec.batch_id}",
+                                         ds.attrs.get("history", "")),
+                    batch_id=spec.batch_id, sweep_hash=cfg.sweep_hash, sweep_file=sweep_file,
                     sweep_file_text=cfg.text, sweep_file_sha256=cfg.text_sha256,
                     replica_start=np.int64(spec.replica_start),
                     replica_stop=np.int64(spec.replica_stop), complete=np.int32(1))
     if cfg.dt_rule:  # the batch ran at the sweep's resolved step: say so, not "fixed"
         ds.attrs.update(dt_rule=cfg.dt_rule, dt_limiting_effect=cfg.dt_limiting_effect)
-    write_dataset_atomic(ds, batch_path(out_dir, spec.batch_id))
+    write_dataset_atomic(encode_dataset(ds), batch_path(out_dir, spec.batch_id))
     with contextlib.suppress(FileNotFoundError):
         failure_path(out_dir, spec.batch_id).unlink()
     counts = _verdict_counts(ds)

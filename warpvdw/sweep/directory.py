@@ -25,6 +25,7 @@ import xarray as xr
 from warpvdw import __version__
 from warpvdw.problems import ConfigError
 from warpvdw.scenes.coexistence import STATUS_VALUES
+from warpvdw.schema import open_dataset
 from warpvdw.sweep.config import SweepConfig, parse_sweep
 from warpvdw.sweep.plan import (
     CPU_BATCH_REPLICAS,
@@ -316,7 +317,7 @@ def _replica_outcomes(out: Path, states: list[BatchState]) -> tuple[dict, list[d
         if st.state != "finished":
             continue
         try:
-            with xr.open_dataset(batch_path(out, st.spec.batch_id)) as ds:
+            with open_dataset(batch_path(out, st.spec.batch_id)) as ds:
                 status = np.asarray(ds.status.values).astype(str)
                 for k, n in _verdict_counts(ds).items():
                     counts[k] = counts.get(k, 0) + n

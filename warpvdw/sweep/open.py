@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from warpvdw.schema import ATTRS
+from warpvdw.schema import ATTRS, open_dataset
 from warpvdw.sweep.directory import (
     MANIFEST,
     SWEEP_COPY,
@@ -19,8 +19,16 @@ from warpvdw.sweep.directory import (
 )
 from warpvdw.sweep.plan import GRID_DIMS, BatchSpec
 
-_PER_BATCH_ATTRS = ("batch_id", "config", "config_hash", "start_time", "end_time", "replica_start",
-                    "replica_stop", "complete")
+#: Global attributes of a batch file that describe that batch alone: not attributes of the
+#: sweep.
+PER_BATCH_ATTRS = ("batch_id", "config", "config_hash", "start_time", "end_time",
+                   "replica_start", "replica_stop", "complete", "title", "history")
+#: ... and those whose names start so (run_scene's wall seconds by phase, ``seconds_<phase>``).
+PER_BATCH_PREFIXES = ("seconds_",)
+
+#: Provenance a sweep's batches should share: where they differ (a resumed run on another
+#: machine or version), the sweep's attribute is their distinct values joined by "; ".
+JOINED_ATTRS = ("device", "git_commit", "warp_version", "warpvdw_version")
 
 
 def _fill_value(dtype):
@@ -100,8 +108,10 @@ def open_sweep(out_dir, chunks: dict | None = None) -> xr.Dataset:
     and attributes (`warpvdw.schema`); the grid is the manifest's, whatever has run. Points of
     batches without a finished file are NaN with status "pending" (``failure_reason`` says
     "batch failed: ..." for failed batches) and their known seeds; the variable ``batch_id``
-    (temperature, M, replica) names the batch of each point. Global attributes: the provenance
-    of the batches (distinct values joined by "; "), ``sweep_hash``, ``sweep_file_text``,
+    (temperature, M, replica) names the batch of each point. Batch files are decoded from
+    their CF form (`warpvdw.schema.open_dataset`), so the verdicts are strings and the time
+    axis ``time``, whichever version wrote them. Global attributes (`_sweep_globals`): those
+    every finished batch file shares (`sweep_attrs`), ``sweep_hash``, ``sweep_file_text``,
     ``batches_total`` / ``batches_finished`` and ``complete`` (1 when every batch finished).
     Nothing is loaded into memory; each batch file is one dask chunk (``chunks`` is passed to
     `xarray.open_dataset` to change that).
@@ -117,8 +127,8 @@ def open_sweep(out_dir, chunks: dict | None = None) -> xr.Dataset:
     opened: dict[str, xr.Dataset] = {}
     for st in states:
         if st.state == "finished":
-            opened[st.spec.batch_id] = xr.open_dataset(batch_path(out, st.spec.batch_id),
-                                                       chunks={} if chunks is None else chunks)
+            opened[st.spec.batch_id] = open_dataset(batch_path(out, st.spec.batch_id),
+                                                    chunks={} if chunks is None else chunks)
     dropped: list[str] = []
     if opened:
         # variables every finished batch has (batches written by different code may differ)
@@ -177,11 +187,19 @@ def open_sweep(out_dir, chunks: dict | None = None) -> xr.Dataset:
     for name in GRID_DIMS:
         ds[name].attrs.update(ATTRS[name])
 
-    attrs = {k: v for k, v in template.attrs.items() if k not in _PER_BATCH_ATTRS}
-    for key in ("device", "git_commit", "warp_version", "warpvdw_version"):
-        vals = sorted({str(o.attrs[key]) for o in opened.values() if key in o.attrs})
-        if vals:
-            attrs[key] = "; ".join(vals)
+    ds.attrs = _sweep_globals(out, manifest, states, [o.attrs for o in opened.values()],
+                              template.attrs)
+    if dropped:
+        ds.attrs["dropped_variables"] = " ".join(dropped)  # not in every batch file
+    return ds
+
+
+def _sweep_globals(out: Path, manifest: dict, states: list[BatchState], batch_attrs: list[dict],
+                   template_attrs: dict) -> dict:
+    """The global attributes of an opened sweep: `sweep_attrs` of its finished batch files
+    (``batch_attrs``), and the sweep's own from the manifest and the directory."""
+    attrs = sweep_attrs(batch_attrs) if batch_attrs else \
+        {k: v for k, v in template_attrs.items() if not is_per_batch(k)}
     sweep_text = ""
     with contextlib.suppress(OSError):
         sweep_text = (out / SWEEP_COPY).read_text()
@@ -192,7 +210,35 @@ def open_sweep(out_dir, chunks: dict | None = None) -> xr.Dataset:
                  batches_total=len(states), batches_finished=n_done,
                  batches_failed=sum(st.state == "failed" for st in states),
                  complete=int(n_done == len(states)))
-    if dropped:
-        attrs["dropped_variables"] = " ".join(dropped)  # not in every batch file
-    ds.attrs = attrs
-    return ds
+    return attrs
+
+def sweep_attrs(batch_attrs: list[dict]) -> dict:
+    """The global attributes of a sweep from those of its finished batch files: each attribute
+    every batch has with the same value; for `JOINED_ATTRS` that differ, the distinct values
+    joined by "; "; ``start_time`` the earliest and ``end_time`` the latest. The rest differ
+    from batch to batch (`PER_BATCH_ATTRS`, ``effects`` of M = 0 and M > 0 batches, wall
+    seconds, ...) and are left out."""
+    keys = list(dict.fromkeys(k for a in batch_attrs for k in a))
+    out = {}
+    for key in keys:
+        values = [a.get(key) for a in batch_attrs]
+        if key in ("start_time", "end_time") and all(isinstance(v, str) for v in values):
+            out[key] = min(values) if key == "start_time" else max(values)
+        elif is_per_batch(key):
+            continue
+        elif all(_same(v, values[0]) for v in values):
+            out[key] = values[0]
+        elif key in JOINED_ATTRS:
+            out[key] = "; ".join(sorted({str(v) for v in values if v is not None}))
+    return out
+
+
+def is_per_batch(key: str) -> bool:
+    """Whether the batch-file attribute ``key`` describes its batch alone (never the sweep)."""
+    return key in PER_BATCH_ATTRS or key.startswith(PER_BATCH_PREFIXES)
+
+
+def _same(a, b) -> bool:
+    if a is None or b is None:
+        return a is b
+    return bool(np.array_equal(np.asarray(a), np.asarray(b)))
