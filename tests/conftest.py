@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-import warpvdw  # noqa: F401  (sets Warp quiet)
+import warpvdw  # sets Warp quiet; assert_index_matches uses warpvdw.open_sweep
 
 
 #: The smallest useful sweep file (2 T x 2 M x 3 replicas of 64 particles, 30 steps, 4 batches);
@@ -96,3 +96,28 @@ def cf_check(path, tmp_dir):
                 for msg in item["msgs"]]
     return bool(passed) and not errors, problems
 
+
+def assert_index_matches(out):
+    """DIR/index.csv has one row per point of the grid, and its batch, status and reason are
+    those `warpvdw.open_sweep` gives for that point (pending points: status "pending")."""
+    import pandas as pd
+
+    df = pd.read_csv(out / "index.csv", dtype={"batch_id": str}, keep_default_na=False)
+    ds = warpvdw.open_sweep(out).load()
+    assert len(df) == ds.sizes["temperature"] * ds.sizes["M"] * ds.sizes["replica"]
+    assert not df.duplicated(["temperature", "M", "replica"]).any()
+    for row in df.itertuples():
+        point = ds.sel(temperature=row.temperature, M=row.M, replica=row.replica)
+        assert row.batch_id == str(point.batch_id.values)
+        assert row.batch_file == f"batches/{row.batch_id}.nc"
+        assert row.status == str(point.status.values)
+        if row.batch_state == "finished":
+            assert (out / row.batch_file).is_file()
+            assert row.reason == str(point.status_reason.values)
+            assert row.vapour_status == str(point.vapour_status.values)
+        else:
+            assert row.status == "pending"
+        if row.batch_state == "failed":
+            assert row.reason == str(point.failure_reason.values)
+            assert row.reason.startswith("batch failed: ")
+    return df

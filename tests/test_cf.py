@@ -123,11 +123,11 @@ def test_encoding_is_lazy_and_reversible(sweeps):
 
 def test_files_written_before_the_cf_layout_read_the_same(sweeps, tmp_path):
     """A sweep directory whose batch files have the earlier layout (string verdicts, a
-    ``time`` axis, a string phase_quantity axis): open_sweep and analyze give what
+    ``time`` axis, a string phase_quantity axis): open_sweep, the index and analyze give what
     they give for the CF files."""
     new = sweeps["slab"]
     old = tmp_path / "old"
-    shutil.copytree(new, old, ignore=shutil.ignore_patterns("report"))
+    shutil.copytree(new, old, ignore=shutil.ignore_patterns("report", "index.csv"))
     for f in (old / "batches").glob("*.nc"):
         with open_dataset(f) as ds:
             ds = ds.load()
@@ -140,3 +140,4 @@ def test_files_written_before_the_cf_layout_read_the_same(sweeps, tmp_path):
     for table in ("coexistence.csv", "thermal.csv", "interface.csv"):
         assert (old / "report" / table).read_text() == (new / "report" / table).read_text()
     assert sw.run_sweep(old / "sweep.yaml", old, progress=False).skipped   # nothing to redo
+    assert (old / "index.csv").read_text() == (new / "index.csv").read_text()

@@ -25,7 +25,7 @@ from warpvdw import sweep as sw
 from warpvdw.cli import main
 from warpvdw.problems import ConfigError
 from warpvdw.sweep.config import parse_sweep
-from conftest import TINY_SWEEP
+from conftest import TINY_SWEEP, assert_index_matches
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -362,6 +362,8 @@ def test_dask_local_cluster(reference, tmp_path, monkeypatch):
                                progress=False)
     assert summary.ok and len(summary.ran) == 4
     assert_same_results(tmp_path / "out", ref_out)
+    df = assert_index_matches(tmp_path / "out")     # the client kept the index as tasks ended
+    assert (df.batch_state == "finished").all()
 
 
 def test_quick_yaml_like_run_via_cli(tmp_path, capsys):

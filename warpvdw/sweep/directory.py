@@ -5,6 +5,7 @@ is not (`sweep_status`), and a manifest rebuilt when it was lost.
     DIR/sweep.yaml              the sweep file as run
     DIR/batches/<batch id>.nc   one finished batch each (written atomically)
     DIR/failures/<batch id>.json  why a batch failed (traceback)
+    DIR/index.csv               one row per point (`warpvdw.sweep.index`)
     DIR/checkpoints/            running batches' checkpoints
     DIR/.lock                   held while ``warpvdw run`` works in the directory
 """

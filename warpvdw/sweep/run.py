@@ -7,6 +7,8 @@ A sweep directory holds::
     DIR/manifest.json           the sweep's identity (hash), grid and every batch with its points
     DIR/batches/<batch_id>.nc   one finished batch (written atomically; attribute complete = 1)
     DIR/failures/<batch_id>.json  why a batch failed (traceback); removed once it succeeds
+    DIR/index.csv               one row per point: its batch, status and reason (`sweep.index`),
+                                rewritten as each batch finishes or fails
     DIR/.lock                   held while ``warpvdw run`` works in the directory
 
 Tiling. Points that share an effect set (M = 0: capillary term off; M > 0: on) and the
@@ -51,6 +53,7 @@ from warpvdw.sweep.directory import (
     _scan,
     format_verdict_counts,
 )
+from warpvdw.sweep.index import INDEX, PointIndex
 from warpvdw.sweep.plan import (
     CPU_BATCH_REPLICAS,
     batch_id,
@@ -152,13 +155,16 @@ class Summary:
         L.append("  result: " + ("ok" if self.ok else "NOT ok") +
                  f"; open with warpvdw.open_sweep({str(self.out_dir)!r})")
         if self.ran or self.skipped:
+            L.append(f"  points: {Path(self.out_dir) / INDEX} (one row per temperature, M, "
+                     "replica: batch, status, reason)")
             L.append(f"  next: warpvdw analyze {self.out_dir} --out {Path(self.out_dir) / 'report'}")
         return "\n".join(L)
 
 
 # --------------------------------------------------------------------------- executors
 
-def _run_local(cfg, specs, out, device, progress) -> list[dict]:
+def _run_local(cfg, specs, out, device, progress, on_done) -> list[dict]:
+    """Run ``specs`` here, in turn; ``on_done(spec, result)`` after each."""
     from tqdm.auto import tqdm
 
     results = []
@@ -168,6 +174,7 @@ def _run_local(cfg, specs, out, device, progress) -> list[dict]:
             bar.set_postfix_str(f"{spec.n_points} replicas, {spec.effects.count('+') + 1} effects")
             res = _batch_task(cfg, spec, str(out), device=device, progress=progress)
             results.append(res)
+            on_done(spec, res)
             if res["state"] == "failed":
                 bar.write(f"batch {spec.batch_id} failed: {res['reason']}")
             bar.update(1)
@@ -211,7 +218,10 @@ def _workers_with(client, resource: str) -> int:
     return sum(1 for w in info.get("workers", {}).values() if w.get("resources", {}).get(resource, 0) >= 1)
 
 
-def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus) -> list[dict]:
+def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus,
+              on_done) -> list[dict]:
+    """One Dask task per batch of ``specs``; ``on_done(spec, result)`` here (the client) as
+    each task ends."""
     import uuid
 
     from distributed import as_completed
@@ -238,6 +248,7 @@ def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus)
             if res["state"] == "failed":
                 bar.write(f"batch {spec.batch_id} failed: {res['reason']}")
             results.append(res)
+            on_done(spec, res)
             bar.update(1)
     except BaseException:
         client.cancel([f for f, _ in futures.values()])
@@ -309,7 +320,9 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
             todo = [st.spec for st in states if st.state != "finished"]
             skipped = [st.spec.batch_id for st in states if st.state == "finished"]
             _remove_stale_temporaries(out, todo)
-            results = _execute(cfg, todo, out, client, where, probe, spread, progress) if todo else []
+            index = PointIndex.scan(out, _scan(out, manifest))     # DIR/index.csv
+            results = _execute(cfg, todo, out, client, where, probe, spread, progress,
+                               index.update) if todo else []
         final = _scan(out, manifest)
         counts, unstable = _replica_outcomes(out, final)
         ran = [r["batch_id"] for r in results if r["state"] == "finished"]
@@ -412,16 +425,18 @@ def _remove_stale_temporaries(out: Path, todo) -> None:
 
 
 def _execute(cfg: SweepConfig, todo, out: Path, client, where: _Where, probe: dict, spread: bool,
-             progress: bool) -> list[dict]:
-    """Run the batches still to do, here or on the Dask cluster; their small summaries."""
+             progress: bool, on_done) -> list[dict]:
+    """Run the batches still to do, here or on the Dask cluster; their small summaries
+    (each also given to ``on_done(spec, result)`` as it comes)."""
     if client is None:
-        return _run_local(cfg, todo, out, probe["device"], progress)
+        return _run_local(cfg, todo, out, probe["device"], progress, on_done)
     resources = {where.gpu_resource: 1} if probe["device"].startswith("cuda") else None
     if resources and where.remote and _workers_with(client, where.gpu_resource) == 0:
         raise SweepError([f"cluster: no worker offers the resource {where.gpu_resource!r}; start "
                           f"workers with `dask worker ADDRESS --resources {where.gpu_resource}=1` "
                           "(one per GPU), or set cluster.gpu_resource"])
-    return _run_dask(client, cfg, todo, out, where.requested, progress, resources, spread)
+    return _run_dask(client, cfg, todo, out, where.requested, progress, resources, spread,
+                     on_done)
 
 
 def _probe_or_error(device):
