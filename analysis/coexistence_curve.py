@@ -8,7 +8,8 @@ Usage::
 
 SWEEP_DIR_OR_NC is a sweep output directory of ``warpvdw run`` (opened with
 ``warpvdw.sweep.open_sweep``, which knows the full grid from the manifest, so pending points
-show), any other directory of ``*.nc`` files (combined by coordinates), or one netCDF file.  The dataset is opened lazily (dask) and only replica/time reductions are computed, so
+show), any other directory of ``*.nc`` files (combined by coordinates), or one netCDF file
+(e.g. the file of ``warpvdw consolidate``).  The dataset is opened lazily (dask) and only replica/time reductions are computed, so
 sweeps larger than memory and partial sweeps work.  Writes the files of
 ``warpvdw.analysis.analyze`` (CSV tables, derived.nc, PNG figures, report.md) to REPORT_DIR
 and prints their paths.

@@ -6,6 +6,7 @@
     warpvdw run SWEEP.yaml --out DIR [--device D] [--scheduler ADDRESS | --workers N]
     warpvdw status DIR
     warpvdw analyze DIR --out REPORT_DIR
+    warpvdw consolidate DIR --out FILE.nc   (every batch of a sweep in one netCDF file)
     warpvdw bench [benchmark options]      (python -m warpvdw.studies.bench --help)
     warpvdw accuracy --out DIR [--quick]   (the accuracy-cost study)
     warpvdw verify --out DIR [--quick]     (physics validation against the exact theory)
@@ -192,6 +193,17 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+def cmd_consolidate(args) -> int:
+    from warpvdw.sweep.consolidate import ConsolidateError, consolidate_sweep
+
+    try:
+        path = consolidate_sweep(args.dir, args.out)
+    except ConsolidateError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from warpvdw import __version__
 
@@ -241,6 +253,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir")
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("consolidate", help="every batch of a sweep directory in one netCDF file")
+    p.add_argument("dir")
+    p.add_argument("--out", required=True, help="the netCDF file to write (replaced atomically)")
+    p.set_defaults(func=cmd_consolidate)
 
     # listed for --help; main() hands their arguments to the module's own parser
     for name, text in (("bench", "throughput benchmarks"), ("accuracy", "accuracy-cost study"),

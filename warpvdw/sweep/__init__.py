@@ -7,10 +7,13 @@
     batch      one batch into its file (or its failure)
     run        run_sweep: refuse, plan, run what is missing, summarise
     open       open_sweep: the directory as one lazy Dataset
+    index      DIR/index.csv: one row per point, its batch, status and reason
+    consolidate  consolidate_sweep: the directory as one netCDF file
     resources  memory and step checks before anything runs
 """
 
 from warpvdw.sweep.config import load_sweep, parse_sweep
+from warpvdw.sweep.consolidate import consolidate_sweep
 from warpvdw.sweep.directory import SweepError, batch_path, is_complete, sweep_status
 from warpvdw.sweep.open import open_sweep
 from warpvdw.sweep.plan import (
@@ -23,5 +26,6 @@ from warpvdw.sweep.plan import (
 from warpvdw.sweep.run import Summary, run_sweep
 
 __all__ = ["CPU_BATCH_REPLICAS", "GPU_TARGET_PARTICLES", "Summary", "SweepError", "batch_path",
-           "default_batch_size", "is_complete", "load_sweep", "open_sweep", "parse_sweep",
-           "plan_batches", "resolve_time_step", "run_sweep", "sweep_status"]
+           "consolidate_sweep", "default_batch_size", "is_complete", "load_sweep",
+           "open_sweep", "parse_sweep", "plan_batches", "resolve_time_step", "run_sweep",
+           "sweep_status"]

@@ -20,7 +20,7 @@ from warpvdw.sweep.directory import (
 from warpvdw.sweep.plan import GRID_DIMS, BatchSpec
 
 #: Global attributes of a batch file that describe that batch alone: not attributes of the
-#: sweep.
+#: sweep (`warpvdw.sweep.consolidate.batch_table` keeps them per batch).
 PER_BATCH_ATTRS = ("batch_id", "config", "config_hash", "start_time", "end_time",
                    "replica_start", "replica_stop", "complete", "title", "history")
 #: ... and those whose names start so (run_scene's wall seconds by phase, ``seconds_<phase>``).
