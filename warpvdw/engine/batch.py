@@ -21,6 +21,7 @@ import functools
 import numpy as np
 import warp as wp
 
+from warpvdw.engine.conduction_split import ConductionSplit
 from warpvdw.engine.device import resolve_device
 from warpvdw.engine.health import health_kernel
 from warpvdw.engine.integrators import INTEGRATORS, make_integrator
@@ -28,6 +29,7 @@ from warpvdw.engine.neighbours import NeighbourGrid
 from warpvdw.engine.passes import STATUS_REASONS, make_rate_kernels
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.reductions import ReplicaSum
+from warpvdw.engine.terms.conduction import rkl2_stages
 from warpvdw.engine.terms.thermostat import thermostat_kernels
 
 PRECISIONS = {"float32": wp.float32, "float64": wp.float64}
@@ -70,6 +72,11 @@ class Batch:
             measured 1.4-1.8x faster on an H100 (BENCHMARKS.md); groups in 3D).
         graph_capture: record one step as a CUDA graph and replay it (fewer launches; default:
             on for CUDA devices, off on the CPU). The trajectory is the same either way.
+
+    With ``physics.conduction_scheme == "sts"`` the integrator is wrapped in two
+    super-time-stepped conduction half steps (`warpvdw.engine.conduction_split`);
+    ``conduction_rate_bound`` (1 / time, the Gershgorin bound the stage count follows from) is
+    measured at the first step unless set (`warpvdw.engine.timestep.apply_time_step` sets it).
     """
 
     def __init__(self, positions, velocities=None, internal_energy=None, *, temperature=None,
@@ -117,7 +124,11 @@ class Batch:
             neighbour_mode = "zplanes" if d == 2 else "groups"
         self.neighbour_mode = neighbour_mode
 
-        self.kernels = k = make_rate_kernels(self.effects, d, scalar, neighbour_mode)
+        #: conduction split off and super-time-stepped (warpvdw.engine.conduction_split)
+        self.split_conduction = self.effects.conduction and physics.conduction_scheme == "sts"
+        self.conduction_rate_bound: float | None = None
+        self.kernels = k = make_rate_kernels(self.effects, d, scalar, neighbour_mode,
+                                             heat_in_forces=not self.split_conduction)
         self.vec = k.vec
         self.box_vec = k.vec(*self.box)
         self.max_radius = physics.max_support(self.effects)
@@ -162,6 +173,8 @@ class Batch:
         self._thermo_scale, self._thermo_apply = thermostat_kernels(scalar)
         self._health, self._commit = health_kernel(d, scalar)
         self.integrator = make_integrator(integrator, self)
+        if self.split_conduction:
+            self.integrator = ConductionSplit(self, self.integrator)
 
         if temperature is not None:
             self.set_temperature(temperature)
@@ -197,9 +210,10 @@ class Batch:
     def _neighbour_inputs(self):
         return [self.grid.id, self.grid.points]
 
-    def rates(self, x: wp.array, v: wp.array, u: wp.array) -> None:
-        """Evaluate every pass at the state (x, v, u); writes rho, rhobar, temperature, the
-        stresses, dvdt and dudt of this batch."""
+    def density_passes(self, x: wp.array, v: wp.array) -> None:
+        """Build the neighbour grid at x and evaluate the density pass (with ADKE first the
+        adaptive h_i): writes rho, rhobar (and, with the fused cohesion, its part of dvdt and
+        dudt) of this batch."""
         p, k, dev, s = self.physics, self.kernels, self.device, self.scalar
         n = self.n_total
         self.grid.build(x, self.replica)
@@ -220,6 +234,20 @@ class Batch:
         wp.launch(k.density, dim=n,
                   inputs=[*g, qr, x, v, self.replica, self.status, self.mass, self.box_vec, h0, H0,
                           self.hs, s(p.a), self.rho, self.rhobar, self.dvdt, self.dudt], device=dev)
+
+    def rates(self, x: wp.array, v: wp.array, u: wp.array, adjust_u=None) -> None:
+        """Evaluate every pass at the state (x, v, u); writes rho, rhobar, temperature, the
+        stresses, dvdt and dudt of this batch. ``adjust_u(u) -> u'`` (optional) runs after the
+        density passes and the stress and force passes read u' (the split conduction's lead,
+        `warpvdw.engine.conduction_split`)."""
+        p, k, dev, s = self.physics, self.kernels, self.device, self.scalar
+        n = self.n_total
+        self.density_passes(x, v)
+        if adjust_u is not None:
+            u = adjust_u(u)
+        g = self._neighbour_inputs()
+        h0, H0 = s(p.h), s(p.H)
+        qr = self.grid.query_radius(self.max_radius)
         wp.launch(k.stress, dim=n,
                   inputs=[*g, qr, x, v, u, self.replica, self.status, self.mass, self.box_vec, h0, H0,
                           self.hs, self.rho, self.rhobar, self._M, s(p.a), s(p.b), s(p.kb), s(p.eta),
@@ -279,17 +307,27 @@ class Batch:
                                                     self.n_replicas, 0.0, True)
         self._target.assign(wp.array(self.target_temperature, dtype=wp.float64, device=self.device))
 
+    def conduction_stages(self, dt: float) -> int:
+        """RKL2 stages of each conduction half step at step dt (split scheme), from
+        ``conduction_rate_bound`` (measured here, once, when unset)."""
+        if self.conduction_rate_bound is None:
+            from warpvdw.engine.timestep import conduction_rate_bound
+
+            self.conduction_rate_bound = conduction_rate_bound(self)
+        return rkl2_stages(dt, self.conduction_rate_bound)
+
     def step(self, n_steps: int = 1, callback=None) -> None:
         """Advance ``n_steps`` steps of size ``dt``. ``callback(batch)`` runs after each step."""
         for _ in range(int(n_steps)):
             if self.graph_capture and self.integrator.rates_valid:
-                if self._graph is None or self._graph_dt != self.dt:
+                key = (self.dt, self.conduction_stages(self.dt) if self.split_conduction else 0)
+                if self._graph is None or self._graph_dt != key:
                     wp.capture_begin(device=self.device)
                     try:
                         self._one_step()
                     finally:
                         self._graph = wp.capture_end(device=self.device)
-                    self._graph_dt = self.dt
+                    self._graph_dt = key
                 wp.capture_launch(self._graph)
             else:
                 self._one_step()

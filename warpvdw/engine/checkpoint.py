@@ -14,7 +14,8 @@ stored raw in the batch's precision (no float64 round trip):
   numbers, also for frozen replicas, whose arrays the kernels no longer touch;
 
 and, as JSON metadata: physics, effects, integrator, dt, precision, neighbour mode, device,
-step_count, time, box, host copies of the targets and M. Scratch arrays (neighbour grid, RK4
+step_count, time, box, host copies of the targets and M, and the conduction rate bound the
+split conduction's stage count follows (`warpvdw.engine.conduction_split`). Scratch arrays (neighbour grid, RK4
 stages, Verlet predictions, sum workspaces) are rebuilt: every step overwrites them before
 reading them.
 
@@ -68,6 +69,8 @@ def _metadata(batch) -> dict:
         "shape": [int(batch.n_replicas), int(batch.n_per_replica), int(batch.dim)],
         "target_temperature": [float(t) for t in batch.target_temperature],
         "gradient_coefficient": [float(m) for m in batch.gradient_coefficient],
+        # the split conduction's stage count follows dt and this bound (None: not measured)
+        "conduction_rate_bound": getattr(batch, "conduction_rate_bound", None),
     }
 
 
@@ -150,4 +153,5 @@ def load_checkpoint(path, device: str | None = None):
     batch.time = time
     if meta["integrator"] == "verlet":
         batch.integrator.rates_valid = bool(meta["rates_valid"])
+    batch.conduction_rate_bound = meta.get("conduction_rate_bound")
     return batch

@@ -108,6 +108,9 @@ class VelocityVerlet:
         self.v_pred = wp.zeros(n, dtype=batch.vec, device=batch.device)
         self.u_pred = wp.zeros(n, dtype=batch.scalar, device=batch.device)
         self.rates_valid = False
+        #: ``(u, tau) -> u'`` applied to the predicted u after the density passes of the
+        #: predicted evaluation (set by `warpvdw.engine.conduction_split`), else None
+        self.predicted_u_lead = None
 
     def step(self, dt: float) -> None:
         b = self.batch
@@ -117,7 +120,11 @@ class VelocityVerlet:
         wp.launch(self._first, dim=b.n_total,
                   inputs=[b.x, b.v, b.u, b.dvdt, b.dudt, *common, b.scalar(dt), b.box_vec,
                           self.v_pred, self.u_pred], device=b.device)
-        b.rates(b.x, self.v_pred, self.u_pred)
+        if self.predicted_u_lead is None:
+            b.rates(b.x, self.v_pred, self.u_pred)
+        else:
+            lead = self.predicted_u_lead
+            b.rates(b.x, self.v_pred, self.u_pred, adjust_u=lambda u: lead(u, 0.5 * dt))
         wp.launch(self._second, dim=b.n_total,
                   inputs=[b.v, b.u, b.dvdt, b.dudt, *common, b.scalar(dt)], device=b.device)
         self.rates_valid = True

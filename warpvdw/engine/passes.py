@@ -55,7 +55,8 @@ STATUS_REASONS = {
 
 
 @functools.lru_cache(maxsize=None)
-def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNamespace:
+def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str,
+                      heat_in_forces: bool = True) -> SimpleNamespace:
     """Warp kernels for one effect set: ``pilot_density``, ``adaptive_length`` (ADKE),
     ``density``, ``stress``, ``forces`` and the types ``vec``, ``mat``, ``stress_t``.
 
@@ -64,6 +65,8 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
         dim: 2 or 3.
         scalar: ``wp.float32`` or ``wp.float64``.
         mode: neighbour mode, ``"groups"`` or ``"zplanes"`` (see `warpvdw.engine.neighbours`).
+        heat_in_forces: sum the conduction pair in the force pass (False under the split
+            scheme, `warpvdw.engine.conduction_split`, which integrates it apart).
     """
     vec = wp.types.vector(dim, scalar)
     mat = wp.types.matrix((dim, dim), scalar)
@@ -72,7 +75,7 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str) -> SimpleNa
     types = SimpleNamespace(vec=vec, mat=mat, stress_t=stress_t)
     density = _density_pass(effects, dim, scalar, mode, types)
     stress = _stress_pass(effects, dim, scalar, mode, types)
-    forces = _force_pass(effects, dim, scalar, mode, types)
+    forces = _force_pass(effects, dim, scalar, mode, types, heat_in_forces)
     pilot, length = adaptive_h.kernels(dim, scalar, mode)
     return SimpleNamespace(pilot_density=pilot, adaptive_length=length, density=density,
                            stress=stress, forces=forces, vec=vec, mat=mat, stress_t=stress_t)
@@ -217,7 +220,7 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t):
     return stress
 
 
-def _force_pass(effects: Effects, dim: int, scalar, mode: str, t):
+def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces: bool = True):
     """Pass 3: every term adds its pair contribution to dv/dt and du/dt, in a fixed order."""
     vec, stress_t = t.vec, t.stress_t
     _, kernel_f = lucy(dim, scalar)
@@ -231,8 +234,8 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t):
     core_pair = anti_clumping.funcs(dim, scalar)
     fused = effects.cohesion_in_density_pass
     cohesion_tensor = effects.cohesion and effects.tensor_stress
-    with_av, with_heat, with_core = (effects.artificial_viscosity, effects.conduction,
-                                     effects.anti_clumping)
+    with_av, with_heat, with_core = (effects.artificial_viscosity,
+                                     effects.conduction and heat_in_forces, effects.anti_clumping)
     zero = scalar(0.0)
 
     @wp.kernel(enable_backward=False, module="unique")

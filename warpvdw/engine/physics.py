@@ -34,6 +34,9 @@ class Physics:
         h_min_factor, h_max_factor: ADKE bounds on h_i / h.
         thermostat_tau: relaxation time of the scaling thermostat; 0 rescales fully every step.
         speed_limit: a particle faster than this marks its replica unstable.
+        conduction_scheme: ``"explicit"`` (default; conduction summed with the other rates,
+            its diffusive limit caps dt) or ``"sts"`` (split off and super-time-stepped with
+            RKL2 around each step; see `warpvdw.engine.terms.conduction`).
     """
 
     dim: int = 2
@@ -56,6 +59,7 @@ class Physics:
     h_max_factor: float = 2.0
     thermostat_tau: float = 0.0
     speed_limit: float = 1.0e3
+    conduction_scheme: str = "explicit"
 
     def __post_init__(self) -> None:
         errors = physics_problems(self)

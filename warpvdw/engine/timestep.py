@@ -51,7 +51,10 @@ Theory per effect (c = sqrt(2 k_b T) / (1 - rho b) at rho_max, T_max; |v| the la
   (k W^)^2 <= KAPPA_GRAD2 / h^2), eta_eff = max(eta, 2 eta (1 - 1/d) + eta_v):
   theory = DIFF rho_min h^2 / (KAPPA_GRAD2 eta_eff); diffusion is fastest where rho is
   smallest, hence rho_min.
-- conduction: dT_i/dt = sum_j K_ij (T_j - T_i), K_ij = 2 lambda m_j F_ij / (k_b rho_i rho_j).
+- conduction (``conduction_scheme="explicit"``; with ``"sts"`` it caps nothing and
+  ``TimeStep.state["conduction_stages"]`` is the RKL2 stage count of each half step, from dt
+  and G, `warpvdw.engine.terms.conduction.rkl2_stages`):
+  dT_i/dt = sum_j K_ij (T_j - T_i), K_ij = 2 lambda m_j F_ij / (k_b rho_i rho_j).
   Measured on a batch (`conduction_rate_bound`): the Gershgorin bound
   G = max_i 2 sum_j K_ij >= lambda_max, theory = DIFF / G. Without a state: G ~
   2 KAPPA_LAP lambda / (k_b rho_min h^2) (uniform-fluid value of the row sum, at rho_min),
@@ -81,6 +84,7 @@ from warpvdw.engine.kernels import lucy
 from warpvdw.engine.neighbours import periodic_functions
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.terms import TERMS, StepState
+from warpvdw.engine.terms.conduction import rate_bound, rkl2_stages
 from warpvdw.eos import VanDerWaals
 
 #: Default safety factor: the recommended step is this fraction of the smallest calibrated
@@ -191,7 +195,7 @@ def stable_time_step(physics: Physics, effects: Effects | None = None, *, rho_ma
     rho_min = max(float(rho_min), 1e-12)
     c = sound_speed(p, rho_max, T_max)
     v_max = float(v_max)
-    state = StepState(physics=p, effects=effects, h=h, H=H, c=c, v_max=v_max, rho_min=rho_min,
+    state = step_state = StepState(physics=p, effects=effects, h=h, H=H, c=c, v_max=v_max, rho_min=rho_min,
                       rho_max=float(rho_max), M_max=float(M_max), mass=float(mass),
                       mu_max=mu_max, conduction_rate=conduction_rate, osc=osc, diff=diff)
     theory: dict[str, float] = {}
@@ -214,6 +218,10 @@ def stable_time_step(physics: Physics, effects: Effects | None = None, *, rho_ma
                  v_max=v_max, accel_max=None if accel_max is None else float(accel_max),
                  conduction_rate=None if conduction_rate is None else float(conduction_rate),
                  sound_speed=c, integrator=integrator, horizon_factor=horizon)
+    if effects.conduction and p.conduction_scheme == "sts":
+        # no conduction cap: the RKL2 stages of each half step follow dt and G
+        state["conduction_rate"] = rate_bound(step_state)
+        state["conduction_stages"] = rkl2_stages(limits[limiting], state["conduction_rate"])
     return TimeStep(dt=limits[limiting], limiting=limiting, limits=limits, bounds=bounds,
                     safety=float(safety), state=state)
 
@@ -230,6 +238,8 @@ def _merge(steps: list[TimeStep]) -> TimeStep:
     state = dict(first.state)
     state["sound_speed"] = max(s.state["sound_speed"] for s in steps)
     state["anticipated"] = [s.state for s in steps[1:]]
+    if "conduction_stages" in state:
+        state["conduction_stages"] = rkl2_stages(limits[limiting], state["conduction_rate"])
     return TimeStep(dt=limits[limiting], limiting=limiting, limits=limits, bounds=bounds,
                     safety=first.safety, state=state)
 
@@ -431,6 +441,8 @@ def apply_time_step(batch, dt="auto", safety: float = SAFETY, *, warn: bool = Tr
     kept, and `check_time_step`'s warning, if any, is issued as a RuntimeWarning (``warn``).
     Returns the `TimeStep` the decision was based on."""
     ts = time_step_for_batch(batch, safety=safety, **kwargs)
+    if getattr(batch, "split_conduction", False):
+        batch.conduction_rate_bound = ts.state["conduction_rate"]   # the stages follow dt
     if isinstance(dt, str):
         if dt != "auto":
             raise ValueError(f"dt: got {dt!r}; allowed: a number > 0 or 'auto'")

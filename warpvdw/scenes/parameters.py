@@ -56,8 +56,9 @@ class SceneParameters:
         dim: 2 or 3.
         mass: particle mass m.
         h, H: repulsive and cohesive support radii.
-        eta, eta_v, conductivity, alpha, beta, core_strength, core_radius, adaptive_h:
-            see `warpvdw.engine.physics.Physics`.
+        eta, eta_v, conductivity, alpha, beta, core_strength, core_radius, adaptive_h,
+            conduction_scheme: see `warpvdw.engine.physics.Physics` ("explicit" or "sts",
+            the super-time-stepped conduction of `warpvdw.engine.terms.conduction`).
         initial_temperature: quench start temperature (equilibrated above T_c).
         integrator: "verlet" or "rk4"; dt: time step, or "auto" for the step chosen from the
             stability limits of every active effect (`warpvdw.timestep`); precision:
@@ -97,6 +98,7 @@ class SceneParameters:
     core_strength: float = 0.0
     core_radius: float = 0.0
     adaptive_h: bool = False
+    conduction_scheme: str = "explicit"
     initial_temperature: float = 1.5
     integrator: str = "verlet"
     dt: float | Literal["auto"] = 0.05
@@ -125,7 +127,7 @@ class SceneParameters:
         return Physics(dim=self.dim, h=self.h, H=self.H, eta=self.eta, eta_v=self.eta_v,
                        conductivity=self.conductivity, alpha=self.alpha, beta=self.beta,
                        core_strength=self.core_strength, core_radius=self.core_radius,
-                       adaptive_h=self.adaptive_h)
+                       adaptive_h=self.adaptive_h, conduction_scheme=self.conduction_scheme)
 
     def box_lengths(self) -> np.ndarray:
         """(d,) box lengths: explicit ``box`` or sized from n_particles / mean_density."""
