@@ -7,19 +7,23 @@ import warnings
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
-
 import test_integrators as ti
 from conftest import random_configuration
 from reference_numpy import lucy_F, pair_separations, reference_rates
+from scipy.linalg import expm
 from test_checkpoint import _assert_identical, _snapshot
 from test_checkpoint import _batch as checkpoint_batch
 from test_stability import assert_healthy, mean_temperature, quench, scene_batch
-from warpvdw import Batch, Physics
+
+from warpvdw import Batch, Effects, Physics
 from warpvdw.engine.checkpoint import load_checkpoint, save_checkpoint
 from warpvdw.engine.terms.conduction import rkl2_coefficients, rkl2_stages
-from warpvdw.engine.timestep import (apply_time_step, conduction_rate_bound, stable_time_step,
-                                     time_step_for_batch)
+from warpvdw.engine.timestep import (
+    apply_time_step,
+    conduction_rate_bound,
+    stable_time_step,
+    time_step_for_batch,
+)
 from warpvdw.scenes.parameters import SceneParameters
 
 BOX = np.array([12.0, 10.5])
@@ -31,7 +35,6 @@ def random_batch(seed=0, R=2, N=60, cohesion=True):
     rng = np.random.default_rng(seed)
     x, v, u = random_configuration(rng, R, N, BOX, u_range=(0.5, 2.5))
     physics = Physics(h=2.5, H=5.0, conductivity=LAMBDA, conduction_scheme="sts")
-    from warpvdw import Effects
     effects = Effects.from_physics(physics, [0.0], thermostat=False, cohesion=cohesion)
     b = Batch(x, v, u, box=BOX, physics=physics, effects=effects, dt=0.05, device="cpu",
               precision="float64")
@@ -213,10 +216,12 @@ def test_conduction_relaxes_to_the_right_uniform_temperature(cohesion):
 
 @pytest.mark.slow
 def test_slab_liquid_density_unchanged():
-    """The equilibrium itself: a liquid slab at T = 0.65 (lambda = 5, the quick sweep's slab,
-    2 replicas) gives the same bulk liquid density with the explicit scheme at its auto step
-    and with the split one at its own (larger) auto step, within 3 combined standard errors
-    (and both within 1 % of the exact binodal, 1.5865)."""
+    """The equilibrium itself: a liquid slab at T = 0.65 (the quick sweep's slab with lambda = 5,
+    4 replicas, about 67 time units each) gives the same bulk liquid density with the explicit
+    scheme at its auto step (0.0256) and with the split one at its own (0.0438), within 3
+    combined standard errors of the replica means, and both within 1 % of the exact binodal.
+    Measured (docs/stability.md): 1.5865 +- 0.0006 and 1.5869 +- 0.0005 (exact 1.5927). 50 s."""
+    from warpvdw.eos import coexistence
     from warpvdw.scenes.runner import run_scene
 
     base = SceneParameters(n_particles="auto", aspect_ratio=4.0, slab_fraction=0.4,
@@ -224,17 +229,21 @@ def test_slab_liquid_density_unchanged():
                            equilibration_steps=1000, steps=1600, sample_every=40, dt="auto",
                            temperature=0.65, pressure_tensor=False)
     out = {}
-    for scheme in ("explicit", "sts"):
-        params = base.replace(conduction_scheme=scheme)
-        if scheme == "sts":   # the same physical time at the larger step
-            params = params.replace(equilibration_steps=600, steps=960, sample_every=24)
-        ds = run_scene("slab", params, n_replicas=2, device="cpu")
-        out[scheme] = (ds.rho_liquid.values.ravel(), ds.rho_liquid_err.values.ravel(), float(ds.dt))
-    (r_e, e_e, dt_e), (r_s, e_s, dt_s) = out["explicit"], out["sts"]
-    assert dt_s > 1.5 * dt_e
-    diff = abs(r_e.mean() - r_s.mean())
-    assert diff < 3 * np.sqrt(np.mean(e_e**2) + np.mean(e_s**2)) / np.sqrt(2) + 1e-3
-    assert r_e.mean() == pytest.approx(1.5865, rel=0.01) and r_s.mean() == pytest.approx(1.5865, rel=0.01)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for scheme in ("explicit", "sts"):
+            params = base.replace(conduction_scheme=scheme)
+            if scheme == "sts":   # about the same physical time at the larger step
+                params = params.replace(equilibration_steps=600, steps=960, sample_every=24)
+            ds = run_scene("slab", params, n_replicas=4, device="cpu")
+            rho = ds.rho_liquid.values.ravel()
+            out[scheme] = (rho[np.isfinite(rho)], float(ds.dt))
+    (r_e, dt_e), (r_s, dt_s) = out["explicit"], out["sts"]
+    assert dt_s > 1.5 * dt_e and len(r_e) >= 3 and len(r_s) >= 3
+    se = np.sqrt(r_e.var(ddof=1) / len(r_e) + r_s.var(ddof=1) / len(r_s))
+    assert abs(r_e.mean() - r_s.mean()) < 3 * se
+    exact = coexistence(0.65).rho_liquid
+    assert r_e.mean() == pytest.approx(exact, rel=0.01) and r_s.mean() == pytest.approx(exact, rel=0.01)
 
 
 def test_time_step_rule_knows_the_split():

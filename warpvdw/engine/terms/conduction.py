@@ -30,7 +30,6 @@ import warp as wp
 from warpvdw.engine.kernels import KAPPA_LAP
 from warpvdw.engine.terms.base import Coefficient, Term
 
-
 #: The conduction schemes: summed with the other rates, or split off and super-time-stepped.
 SCHEMES = ("explicit", "sts")
 
