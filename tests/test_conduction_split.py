@@ -302,3 +302,29 @@ def test_split_frozen_replica_stays_frozen():
         assert np.array_equal(frozen[key][1], after[key][1], equal_nan=True), key
         assert not np.array_equal(frozen[key][0], after[key][0]), key
     assert b.replica_status()[0]["code"] == 0
+
+
+def test_sweep_resolves_the_stage_count_once_for_its_grid():
+    """A sweep with conduction_scheme: sts and conduction_stages: auto gets one integer stage
+    count for its whole grid (with dt), so a replica's stages never depend on its batch; an
+    explicit count is kept, and one below 2 or a bad scheme is refused."""
+    from conftest import TINY_SWEEP
+
+    from warpvdw.problems import ConfigError
+    from warpvdw.sweep.config import parse_sweep
+    from warpvdw.sweep.plan import resolve_time_step
+
+    text = TINY_SWEEP.replace("  aspect_ratio: 1.0\n", "  aspect_ratio: 1.0\n  conductivity: 5.0\n"
+                              "  conduction_scheme: sts\n")
+    auto = resolve_time_step(parse_sweep(text.replace("steps: 20\n", "steps: 20\ndt: auto\n")))
+    assert isinstance(auto.params.conduction_stages, int) and auto.params.conduction_stages >= 2
+    assert auto.params.dt > 0.05 and "conduction" not in auto.dt_rule
+    fixed = resolve_time_step(parse_sweep(text))   # dt 0.05 (the default), stages resolved
+    assert isinstance(fixed.params.conduction_stages, int) and fixed.params.dt == 0.05
+    given = parse_sweep(text.replace("  conduction_scheme: sts\n",
+                                     "  conduction_scheme: sts\n  conduction_stages: 4\n"))
+    assert resolve_time_step(given).params.conduction_stages == 4
+    for bad, field in (("  conduction_stages: 1\n", "conduction_stages"),
+                       ("  conduction_scheme: implicit\n", "conduction_scheme")):
+        with pytest.raises(ConfigError, match=field):
+            parse_sweep(text.replace("  conduction_scheme: sts\n", bad))

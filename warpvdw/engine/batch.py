@@ -127,6 +127,8 @@ class Batch:
         #: conduction split off and super-time-stepped (warpvdw.engine.conduction_split)
         self.split_conduction = self.effects.conduction and physics.conduction_scheme == "sts"
         self.conduction_rate_bound: float | None = None
+        #: a fixed RKL2 stage count (overrides the bound; `SceneParameters.conduction_stages`)
+        self.conduction_stages_fixed: int | None = None
         self.kernels = k = make_rate_kernels(self.effects, d, scalar, neighbour_mode,
                                              heat_in_forces=not self.split_conduction)
         self.vec = k.vec
@@ -309,7 +311,10 @@ class Batch:
 
     def conduction_stages(self, dt: float) -> int:
         """RKL2 stages of each conduction half step at step dt (split scheme), from
-        ``conduction_rate_bound`` (measured here, once, when unset)."""
+        ``conduction_rate_bound`` (measured here, once, when unset), or the fixed
+        ``conduction_stages_fixed``."""
+        if self.conduction_stages_fixed is not None:
+            return int(self.conduction_stages_fixed)
         if self.conduction_rate_bound is None:
             from warpvdw.engine.timestep import conduction_rate_bound
 

@@ -71,6 +71,7 @@ def _metadata(batch) -> dict:
         "gradient_coefficient": [float(m) for m in batch.gradient_coefficient],
         # the split conduction's stage count follows dt and this bound (None: not measured)
         "conduction_rate_bound": getattr(batch, "conduction_rate_bound", None),
+        "conduction_stages_fixed": getattr(batch, "conduction_stages_fixed", None),
     }
 
 
@@ -154,4 +155,5 @@ def load_checkpoint(path, device: str | None = None):
     if meta["integrator"] == "verlet":
         batch.integrator.rates_valid = bool(meta["rates_valid"])
     batch.conduction_rate_bound = meta.get("conduction_rate_bound")
+    batch.conduction_stages_fixed = meta.get("conduction_stages_fixed")
     return batch

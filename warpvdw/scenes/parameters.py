@@ -59,6 +59,10 @@ class SceneParameters:
         eta, eta_v, conductivity, alpha, beta, core_strength, core_radius, adaptive_h,
             conduction_scheme: see `warpvdw.engine.physics.Physics` ("explicit" or "sts",
             the super-time-stepped conduction of `warpvdw.engine.terms.conduction`).
+        conduction_stages: with ``conduction_scheme: sts``, the RKL2 stages of each conduction
+            half step: an integer >= 2, or "auto": from dt and the Gershgorin bound of a probe
+            of the configuration (`time_step_for_scene`; a sweep resolves it once for its grid,
+            with dt), so that a replica evolves the same in any batch.
         initial_temperature: quench start temperature (equilibrated above T_c).
         integrator: "verlet" or "rk4"; dt: time step, or "auto" for the step chosen from the
             stability limits of every active effect (`warpvdw.timestep`); precision:
@@ -99,6 +103,7 @@ class SceneParameters:
     core_radius: float = 0.0
     adaptive_h: bool = False
     conduction_scheme: str = "explicit"
+    conduction_stages: int | Literal["auto"] = "auto"
     initial_temperature: float = 1.5
     integrator: str = "verlet"
     dt: float | Literal["auto"] = 0.05
@@ -245,6 +250,9 @@ def _check_ranges(v: dict, chk: _Checker, loc) -> dict:
             for problem in (term.check(SimpleNamespace(**v)) if term.check else []):
                 key, _, rest = problem.partition(": ")
                 chk.problems.append(f"{format_path(loc(key))}: {rest}")
+    if v.get("conduction_stages", "auto") != "auto":
+        chk.number(loc("conduction_stages"), v["conduction_stages"], ge=2, integer=True,
+                   allowed="an integer >= 2 or 'auto'")
     chk.number(loc("initial_temperature"), v["initial_temperature"], gt=0)
     chk.number(loc("histogram_bins"), v["histogram_bins"], ge=2, integer=True)
     chk.number(loc("seed"), v["seed"], ge=0, lt=2**62, integer=True)

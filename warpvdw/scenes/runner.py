@@ -287,6 +287,15 @@ def _fresh_start(block: _Block, device, on_batch, tick, started):
                   precision=params.precision)
     if time_step is None:  # a fixed step: warn at start-up when it exceeds a stability limit
         time_step = apply_time_step(batch, dt, targets=block.T_rep)
+    if batch.split_conduction:
+        # the RKL2 stage count: given, or from dt and the bound of the configuration alone (the
+        # probe), as dt, so that it does not depend on what else is in the batch
+        if params.conduction_stages != "auto":
+            batch.conduction_stages_fixed = int(params.conduction_stages)
+        else:
+            probe = time_step if params.dt == "auto" else time_step_for_scene(
+                block.scene, params, block.temps, block.Ms)
+            batch.conduction_rate_bound = probe.state["conduction_rate"]
     if on_batch is not None:
         on_batch(batch)
     seconds = dict.fromkeys(PHASES, 0.0)

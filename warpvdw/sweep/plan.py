@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 
 from warpvdw.engine.device import resolve_device
+from warpvdw.engine.terms.conduction import rkl2_stages
 from warpvdw.scenes.parameters import needed_effects
 from warpvdw.scenes.time_step import time_step_for_scene
 from warpvdw.schema import config_hash
@@ -179,12 +180,21 @@ def batch_parameters(cfg: SweepConfig, spec: BatchSpec):
 def resolve_time_step(cfg: SweepConfig) -> SweepConfig:
     """Replace ``dt: auto`` by the step `warpvdw.timestep.time_step_for_scene` chooses for the
     whole grid (from the configuration alone, on the CPU, so it is the same on every rerun and
-    a replica's step never depends on its batch); a fixed dt is returned unchanged."""
-    if cfg.params.dt != "auto":
+    a replica's step never depends on its batch); a fixed dt is returned unchanged. With the
+    super-time-stepped conduction ``conduction_stages: auto`` is resolved the same way, for
+    the grid's dt and Gershgorin bound (`warpvdw.engine.terms.conduction.rkl2_stages`)."""
+    p = cfg.params
+    split = p.conduction_scheme == "sts" and p.conductivity > 0 and p.conduction_stages == "auto"
+    if p.dt != "auto" and not split:
         return cfg
 
-    ts = time_step_for_scene(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms)
-    return dataclasses.replace(cfg, params=cfg.params.replace(dt=float(ts.dt)),
+    ts = time_step_for_scene(cfg.scene, p, cfg.temperatures, cfg.Ms)
+    if split:
+        dt = ts.dt if p.dt == "auto" else float(p.dt)
+        p = p.replace(conduction_stages=rkl2_stages(dt, ts.state["conduction_rate"]))
+        if cfg.params.dt != "auto":
+            return dataclasses.replace(cfg, params=p)
+    return dataclasses.replace(cfg, params=p.replace(dt=float(ts.dt)),
                                dt_rule="auto, resolved once for the sweep grid: " + ts.describe(),
                                dt_limiting_effect=ts.limiting)
 
