@@ -31,6 +31,7 @@ from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.reductions import ReplicaSum
 from warpvdw.engine.terms.conduction import rkl2_stages
 from warpvdw.engine.terms.thermostat import thermostat_kernels
+from warpvdw.engine.timestep import conduction_rate_bound
 
 PRECISIONS = {"float32": wp.float32, "float64": wp.float64}
 _INT_MAX = np.iinfo(np.int32).max
@@ -46,6 +47,18 @@ def _as_replica_array(name: str, value, n_replicas: int, lower: float | None, st
             op = ">" if strict else ">="
             raise ValueError(f"{name}: got {arr[bad].tolist()}; allowed: {op} {lower}")
     return arr
+
+
+def _check_settings(precision, integrator, dt, internal_energy, temperature) -> None:
+    """ValueError naming the first bad run setting of a `Batch`."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision: got {precision!r}; allowed: {list(PRECISIONS)}")
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator: got {integrator!r}; allowed: {INTEGRATORS}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt: got {dt!r}; allowed: a finite number > 0")
+    if (internal_energy is None) == (temperature is None):
+        raise ValueError("give exactly one of internal_energy or temperature")
 
 
 class Batch:
@@ -97,14 +110,7 @@ class Batch:
         self.box = np.asarray(box, dtype=float).reshape(-1)
         if self.box.shape != (d,) or not np.all(self.box > 0):
             raise ValueError(f"box: expected {d} lengths > 0, got {np.asarray(box).tolist()}")
-        if precision not in PRECISIONS:
-            raise ValueError(f"precision: got {precision!r}; allowed: {list(PRECISIONS)}")
-        if integrator not in INTEGRATORS:
-            raise ValueError(f"integrator: got {integrator!r}; allowed: {INTEGRATORS}")
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt: got {dt!r}; allowed: a finite number > 0")
-        if (internal_energy is None) == (temperature is None):
-            raise ValueError("give exactly one of internal_energy or temperature")
+        _check_settings(precision, integrator, dt, internal_energy, temperature)
         self.target_temperature = _as_replica_array("target_temperature", target_temperature, R, 0.0, True)
         self.gradient_coefficient = _as_replica_array("gradient_coefficient", gradient_coefficient, R, 0.0, False)
         self.effects = effects or Effects.from_physics(physics, self.gradient_coefficient)
@@ -316,8 +322,6 @@ class Batch:
         if self.conduction_stages_fixed is not None:
             return int(self.conduction_stages_fixed)
         if self.conduction_rate_bound is None:
-            from warpvdw.engine.timestep import conduction_rate_bound
-
             self.conduction_rate_bound = conduction_rate_bound(self)
         return rkl2_stages(dt, self.conduction_rate_bound)
 
