@@ -195,9 +195,12 @@ def stable_time_step(physics: Physics, effects: Effects | None = None, *, rho_ma
     rho_min = max(float(rho_min), 1e-12)
     c = sound_speed(p, rho_max, T_max)
     v_max = float(v_max)
-    state = step_state = StepState(physics=p, effects=effects, h=h, H=H, c=c, v_max=v_max, rho_min=rho_min,
+    state = StepState(physics=p, effects=effects, h=h, H=H, c=c, v_max=v_max, rho_min=rho_min,
                       rho_max=float(rho_max), M_max=float(M_max), mass=float(mass),
                       mu_max=mu_max, conduction_rate=conduction_rate, osc=osc, diff=diff)
+    # super-time-stepped conduction caps nothing; its stages follow dt and this bound
+    split_rate = (rate_bound(state) if effects.conduction and p.conduction_scheme == "sts"
+                  else None)
     theory: dict[str, float] = {}
     for term in TERMS:   # every active term's own limits (repulsion's acoustic one always)
         if term.step_limit is not None and (term.name is None or getattr(effects, term.name)):
@@ -218,10 +221,9 @@ def stable_time_step(physics: Physics, effects: Effects | None = None, *, rho_ma
                  v_max=v_max, accel_max=None if accel_max is None else float(accel_max),
                  conduction_rate=None if conduction_rate is None else float(conduction_rate),
                  sound_speed=c, integrator=integrator, horizon_factor=horizon)
-    if effects.conduction and p.conduction_scheme == "sts":
-        # no conduction cap: the RKL2 stages of each half step follow dt and G
-        state["conduction_rate"] = rate_bound(step_state)
-        state["conduction_stages"] = rkl2_stages(limits[limiting], state["conduction_rate"])
+    if split_rate is not None:
+        state["conduction_rate"] = split_rate
+        state["conduction_stages"] = rkl2_stages(limits[limiting], split_rate)
     return TimeStep(dt=limits[limiting], limiting=limiting, limits=limits, bounds=bounds,
                     safety=float(safety), state=state)
 
