@@ -328,3 +328,28 @@ def test_sweep_resolves_the_stage_count_once_for_its_grid():
                        ("  conduction_scheme: implicit\n", "conduction_scheme")):
         with pytest.raises(ConfigError, match=field):
             parse_sweep(text.replace("  conduction_scheme: sts\n", bad))
+
+
+@pytest.mark.parametrize("integrator", ["verlet", "rk4"])
+def test_split_step_under_graph_capture(integrator):
+    """One step recorded as a graph and replayed (Warp records on the CPU too) gives the same
+    trajectory as launching it, and the stage count keys the graph: a new bound that changes
+    s records a new one."""
+    rng = np.random.default_rng(4)
+    x, v, _ = random_configuration(rng, 2, 60, BOX)
+    physics = Physics(h=2.5, H=5.0, eta=0.1, conductivity=5.0, conduction_scheme="sts")
+
+    def run(capture):
+        b = Batch(x, v, temperature=1.2, box=BOX, gradient_coefficient=1.0, physics=physics,
+                  integrator=integrator, dt=0.05, device="cpu", graph_capture=capture)
+        b.step(6)
+        graph = b._graph
+        b.conduction_rate_bound = 10 * b.conduction_rate_bound   # more stages from here on
+        b.step(4)
+        return b.state(), graph, b._graph
+
+    plain, _, _ = run(False)
+    captured, first, second = run(True)
+    assert first is not None and second is not first
+    for key in ("positions", "velocities", "internal_energy", "temperature"):
+        assert np.array_equal(plain[key], captured[key]), key
