@@ -56,8 +56,13 @@ class SceneParameters:
         dim: 2 or 3.
         mass: particle mass m.
         h, H: repulsive and cohesive support radii.
-        eta, eta_v, conductivity, alpha, beta, core_strength, core_radius, adaptive_h:
-            see `warpvdw.engine.physics.Physics`.
+        eta, eta_v, conductivity, alpha, beta, core_strength, core_radius, adaptive_h,
+            conduction_scheme: see `warpvdw.engine.physics.Physics` ("explicit" or "sts",
+            the super-time-stepped conduction of `warpvdw.engine.terms.conduction`).
+        conduction_stages: with ``conduction_scheme: sts``, the RKL2 stages of each conduction
+            half step: an integer >= 2, or "auto": from dt and the Gershgorin bound of a probe
+            of the configuration (`time_step_for_scene`; a sweep resolves it once for its grid,
+            with dt), so that a replica evolves the same in any batch.
         initial_temperature: quench start temperature (equilibrated above T_c).
         integrator: "verlet" or "rk4"; dt: time step, or "auto" for the step chosen from the
             stability limits of every active effect (`warpvdw.timestep`); precision:
@@ -97,6 +102,8 @@ class SceneParameters:
     core_strength: float = 0.0
     core_radius: float = 0.0
     adaptive_h: bool = False
+    conduction_scheme: str = "explicit"
+    conduction_stages: int | Literal["auto"] = "auto"
     initial_temperature: float = 1.5
     integrator: str = "verlet"
     dt: float | Literal["auto"] = 0.05
@@ -125,7 +132,7 @@ class SceneParameters:
         return Physics(dim=self.dim, h=self.h, H=self.H, eta=self.eta, eta_v=self.eta_v,
                        conductivity=self.conductivity, alpha=self.alpha, beta=self.beta,
                        core_strength=self.core_strength, core_radius=self.core_radius,
-                       adaptive_h=self.adaptive_h)
+                       adaptive_h=self.adaptive_h, conduction_scheme=self.conduction_scheme)
 
     def box_lengths(self) -> np.ndarray:
         """(d,) box lengths: explicit ``box`` or sized from n_particles / mean_density."""
@@ -243,6 +250,9 @@ def _check_ranges(v: dict, chk: _Checker, loc) -> dict:
             for problem in (term.check(SimpleNamespace(**v)) if term.check else []):
                 key, _, rest = problem.partition(": ")
                 chk.problems.append(f"{format_path(loc(key))}: {rest}")
+    if v.get("conduction_stages", "auto") != "auto":
+        chk.number(loc("conduction_stages"), v["conduction_stages"], ge=2, integer=True,
+                   allowed="an integer >= 2 or 'auto'")
     chk.number(loc("initial_temperature"), v["initial_temperature"], gt=0)
     chk.number(loc("histogram_bins"), v["histogram_bins"], ge=2, integer=True)
     chk.number(loc("seed"), v["seed"], ge=0, lt=2**62, integer=True)
