@@ -121,3 +121,21 @@ def assert_index_matches(out):
             assert row.reason == str(point.failure_reason.values)
             assert row.reason.startswith("batch failed: ")
     return df
+
+
+def fail_batch_at(monkeypatch, temperature: float, M: float):
+    """Make the batch holding (temperature, M) raise RuntimeError("simulated device failure")
+    in `run_scene` (in this process: run with --workers 1); the other batches run. Returns a
+    function that puts the real run_scene back."""
+    from warpvdw.scenes import runner
+
+    real = runner.run_scene
+
+    def broken(scene, params, temperatures=None, gradient_coefficients=None, **kw):
+        if temperature in temperatures and M in gradient_coefficients:
+            raise RuntimeError("simulated device failure")
+        return real(scene, params, temperatures=temperatures,
+                    gradient_coefficients=gradient_coefficients, **kw)
+
+    monkeypatch.setattr(runner, "run_scene", broken)
+    return lambda: monkeypatch.setattr(runner, "run_scene", real)

@@ -17,7 +17,7 @@ from warpvdw import sweep as sw
 from warpvdw.analysis.report import analyze
 from warpvdw.cli import main
 from warpvdw.schema import open_dataset
-from conftest import TINY_SWEEP, cf_check
+from conftest import fail_batch_at, TINY_SWEEP, cf_check
 
 
 @pytest.fixture(scope="module")
@@ -93,15 +93,7 @@ def test_consolidated_file_passes_cf_and_analyses_the_same(swept, tmp_path):
 def test_partial_sweep_and_a_failed_batch(tmp_path, monkeypatch):
     path = tmp_path / "tiny.yaml"
     path.write_text(TINY_SWEEP)
-    real = warpvdw.scenes.runner.run_scene
-
-    def broken(scene, params, temperatures=None, gradient_coefficients=None, **kw):
-        if 0.9 in temperatures and 1.0 in gradient_coefficients:
-            raise RuntimeError("simulated device failure")
-        return real(scene, params, temperatures=temperatures,
-                    gradient_coefficients=gradient_coefficients, **kw)
-
-    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", broken)
+    fail_batch_at(monkeypatch, 0.9, 1.0)   # "simulated device failure"
     assert not sw.run_sweep(path, tmp_path / "out", progress=False).ok
     sw.consolidate_sweep(tmp_path / "out", tmp_path / "part.nc")
     with open_dataset(tmp_path / "part.nc") as got:

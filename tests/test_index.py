@@ -8,7 +8,7 @@ import pytest
 
 import warpvdw.scenes.runner
 from warpvdw import sweep as sw
-from conftest import TINY_SWEEP, assert_index_matches
+from conftest import fail_batch_at, TINY_SWEEP, assert_index_matches
 
 
 @pytest.fixture
@@ -62,15 +62,7 @@ def test_index_follows_each_batch_and_a_resume(tiny, monkeypatch):
 
 def test_failed_batch_and_lost_index(tiny, monkeypatch):
     path, out = tiny
-    real = warpvdw.scenes.runner.run_scene
-
-    def broken(scene, params, temperatures=None, gradient_coefficients=None, **kw):
-        if 0.9 in temperatures and 1.0 in gradient_coefficients:
-            raise RuntimeError("simulated device failure")
-        return real(scene, params, temperatures=temperatures,
-                    gradient_coefficients=gradient_coefficients, **kw)
-
-    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", broken)
+    restore = fail_batch_at(monkeypatch, 0.9, 1.0)   # "simulated device failure"
     assert not sw.run_sweep(path, out, progress=False).ok
     df = assert_index_matches(out)
     bad = df[(df.temperature == 0.9) & (df.M == 1.0)]
@@ -78,7 +70,7 @@ def test_failed_batch_and_lost_index(tiny, monkeypatch):
     assert (bad.reason == "batch failed: RuntimeError: simulated device failure").all()
     assert (df.batch_state == "finished").sum() == 9
 
-    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", real)
+    restore()
     (out / "index.csv").unlink()                  # lost: the next run writes it again
     assert sw.run_sweep(path, out, progress=False).ok
     df = assert_index_matches(out)

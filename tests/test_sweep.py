@@ -26,7 +26,7 @@ from warpvdw import sweep as sw
 from warpvdw.cli import main
 from warpvdw.problems import ConfigError
 from warpvdw.sweep.config import parse_sweep
-from conftest import TINY_SWEEP, assert_index_matches
+from conftest import fail_batch_at, TINY_SWEEP, assert_index_matches
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -276,15 +276,7 @@ def test_kill_during_write_leaves_no_finished_looking_file(reference, tmp_path):
 def test_failing_batch_others_finish(tmp_path, monkeypatch, capsys):
     path = write(tmp_path / "tiny.yaml", TINY)
     out = tmp_path / "out"
-    real = warpvdw.scenes.runner.run_scene
-
-    def broken(scene, params, temperatures=None, gradient_coefficients=None, **kw):
-        if 0.9 in temperatures and 1.0 in gradient_coefficients:
-            raise RuntimeError("simulated device failure")
-        return real(scene, params, temperatures=temperatures,
-                    gradient_coefficients=gradient_coefficients, **kw)
-
-    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", broken)
+    restore = fail_batch_at(monkeypatch, 0.9, 1.0)   # "simulated device failure"
     assert main(["run", str(path), "--out", str(out), "--quiet", "--workers", "1"]) == 1
     report = capsys.readouterr().out
     assert "3 run now" in report and "1 failed" in report and "simulated device failure" in report
@@ -307,7 +299,7 @@ def test_failing_batch_others_finish(tmp_path, monkeypatch, capsys):
     assert all(r.startswith("batch failed: RuntimeError") for r in blk.failure_reason.values)
     assert (ds.status.values != "pending").sum() == 9
 
-    monkeypatch.setattr(warpvdw.scenes.runner, "run_scene", real)  # fixed: the rerun retries it only
+    restore()  # fixed: the rerun retries it only
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
     assert "1 run now, 3 already done, 0 failed" in capsys.readouterr().out
     assert not list((out / "failures").glob("*.json"))
