@@ -85,6 +85,13 @@ def _generated_cpp(kernel) -> str:
     return ModuleBuilder(module, module.options).codegen("cpu")
 
 
+def _pair_functions(cpp: str) -> set[str]:
+    """The terms' pair functions (forward, not adjoint) defined in generated code."""
+    import re
+
+    return set(re.findall(r"^static \S+ (funcs__locals__pair\w*)\(", cpp, flags=re.M))
+
+
 def test_off_terms_are_absent_from_generated_code():
     """A switched-off term leaves no trace in the generated kernel code (not multiplied by 0)."""
     import warp as wp
@@ -96,13 +103,13 @@ def test_off_terms_are_absent_from_generated_code():
                                                   wp.float32, "groups").forces)
            for name in ("conduction", "anti_clumping", "artificial_viscosity")}
     cpp_full = _generated_cpp(make_rate_kernels(full, 2, wp.float32, "groups").forces)
-    # The generated code names a kernel argument only where it is used: each term's
-    # coefficient is read in the full kernel and never in the kernel without that term.
+    # Warp emits a function only where it is called: without the term its pair function is
+    # gone, and its coefficient is only passed along (never read by arithmetic of its own).
     reads = {"conduction": "var_conductivity", "anti_clumping": "var_core_radius",
              "artificial_viscosity": "var_alpha"}
     for name, symbol in reads.items():
-        assert cpp_full.count(symbol) >= 2, name  # declared, then used
-        assert cpp[name].count(symbol) == 1, name  # declared from the argument list, never used
+        assert len(_pair_functions(cpp[name])) == len(_pair_functions(cpp_full)) - 1, name
+        assert cpp[name].count(symbol) < cpp_full.count(symbol), name
         assert len(cpp[name]) < len(cpp_full), name
     # with no tensor term the stresses are scalars, not d x d matrices
     assert make_rate_kernels(Effects(), 2, wp.float32, "groups").stress_t is wp.float32

@@ -25,6 +25,7 @@ from warpvdw.engine.conduction_split import ConductionSplit
 from warpvdw.engine.device import resolve_device
 from warpvdw.engine.health import health_kernel
 from warpvdw.engine.integrators import INTEGRATORS, make_integrator
+from warpvdw.engine.neighbour_list import NeighbourList, list_capacity, uses_list
 from warpvdw.engine.neighbours import NeighbourGrid
 from warpvdw.engine.passes import STATUS_REASONS, make_rate_kernels
 from warpvdw.engine.physics import Effects, Physics
@@ -85,6 +86,9 @@ class Batch:
             measured 1.4-1.8x faster on an H100 (BENCHMARKS.md); groups in 3D).
         graph_capture: record one step as a CUDA graph and replay it (fewer launches; default:
             on for CUDA devices, off on the CPU). The trajectory is the same either way.
+        neighbour_list: the density pass lists each particle's neighbours for the later passes
+            (`warpvdw.engine.neighbour_list`): True, False, or None (default: where a later
+            pass searches the largest support). The trajectory is the same either way.
 
     With ``physics.conduction_scheme == "sts"`` the integrator is wrapped in two
     super-time-stepped conduction half steps (`warpvdw.engine.conduction_split`);
@@ -97,7 +101,7 @@ class Batch:
                  physics: Physics | None = None, effects: Effects | None = None,
                  integrator: str = "verlet", dt: float = 0.01, device: str | None = None,
                  precision: str = "float32", neighbour_mode: str = "auto",
-                 graph_capture: bool | None = None):
+                 graph_capture: bool | None = None, neighbour_list: bool | None = None):
         self.physics = physics = physics or Physics()
         pos = np.asarray(positions, dtype=float)
         if pos.ndim != 3 or pos.shape[2] != physics.dim:
@@ -135,8 +139,10 @@ class Batch:
         self.conduction_rate_bound: float | None = None
         #: a fixed RKL2 stage count (overrides the bound; `SceneParameters.conduction_stages`)
         self.conduction_stages_fixed: int | None = None
+        listed = uses_list(self.effects) if neighbour_list is None else bool(neighbour_list)
         self.kernels = k = make_rate_kernels(self.effects, d, scalar, neighbour_mode,
-                                             heat_in_forces=not self.split_conduction)
+                                             heat_in_forces=not self.split_conduction,
+                                             listed=listed)
         self.vec = k.vec
         self.box_vec = k.vec(*self.box)
         self.max_radius = physics.max_support(self.effects)
@@ -174,6 +180,7 @@ class Batch:
         self._total_mass = arr(m.sum(axis=1), wp.float64)
 
         self._allocate_rate_fields(n, R, scalar, k)
+        self.neighbour_list = self._neighbour_list(listed and uses_list(self.effects), m)
 
         self._sum = ReplicaSum(R, N, scalar, dev)
         self._sum_out = wp.zeros(R, dtype=wp.float64, device=dev)
@@ -214,9 +221,24 @@ class Batch:
         self.dudt = wp.zeros(n, dtype=scalar, device=dev)
 
 
+    def _neighbour_list(self, listed: bool, masses: np.ndarray) -> NeighbourList:
+        """The list of this batch, or a one-entry placeholder the kernels are passed but never
+        read when it is off (capacity 0)."""
+        if not listed:
+            return NeighbourList(1, 0, 0.0, self.device)
+        mean_density = self.n_per_replica / float(np.prod(self.box))
+        capacity = list_capacity(self.physics, self.max_radius, float(masses.min()), mean_density,
+                                 self.dim)
+        # a hair over the largest support: an ADKE H_ij rounded up must not fall off the list
+        return NeighbourList(self.n_total, capacity, self.max_radius * (1.0 + 1e-5), self.device)
+
     # ------------------------------------------------------------------ rates
     def _neighbour_inputs(self):
         return [self.grid.id, self.grid.points]
+
+    def _list_inputs(self):
+        return [self.neighbour_list.neighbours, self.neighbour_list.counts,
+                self.neighbour_list.capacity]
 
     def density_passes(self, x: wp.array, v: wp.array) -> None:
         """Build the neighbour grid at x and evaluate the density pass (with ADKE first the
@@ -241,7 +263,8 @@ class Batch:
         qr = self.grid.query_radius(self.max_radius)
         wp.launch(k.density, dim=n,
                   inputs=[*g, qr, x, v, self.replica, self.status, self.mass, self.box_vec, h0, H0,
-                          self.hs, s(p.a), self.rho, self.rhobar, self.dvdt, self.dudt], device=dev)
+                          self.hs, s(p.a), self.rho, self.rhobar, self.dvdt, self.dudt,
+                          *self._list_inputs(), s(self.neighbour_list.radius)], device=dev)
 
     def rates(self, x: wp.array, v: wp.array, u: wp.array, adjust_u=None) -> None:
         """Evaluate every pass at the state (x, v, u); writes rho, rhobar, temperature, the
@@ -260,13 +283,14 @@ class Batch:
                   inputs=[*g, qr, x, v, u, self.replica, self.status, self.mass, self.box_vec, h0, H0,
                           self.hs, self.rho, self.rhobar, self._M, s(p.a), s(p.b), s(p.kb), s(p.eta),
                           s(p.eta_v), self.temperature, self.sound_speed, self.stress_h, self.stress_H,
-                          self.velocity_gradient, self.grad_rhobar, self.lap_rhobar], device=dev)
+                          self.velocity_gradient, self.grad_rhobar, self.lap_rhobar,
+                          *self._list_inputs()], device=dev)
         wp.launch(k.forces, dim=n,
                   inputs=[*g, self._force_query_radius, x, v, self.replica, self.status, self.mass,
                           self.box_vec, h0, H0, self.hs, self.rho, self.temperature,
                           self.sound_speed, self.stress_h, self.stress_H, s(p.alpha), s(p.beta),
                           s(p.conductivity), s(p.core_strength), s(p.core_radius), self.dvdt,
-                          self.dudt, self.core_energy], device=dev)
+                          self.dudt, self.core_energy, *self._list_inputs()], device=dev)
 
     def evaluate_rates(self) -> dict[str, np.ndarray]:
         """Evaluate the rates once at the current state and return them as NumPy arrays:

@@ -26,6 +26,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from warpvdw.engine.kernels import lucy
+from warpvdw.engine.neighbour_list import uses_list
 from warpvdw.engine.neighbours import periodic_functions, query_function
 from warpvdw.engine.physics import Effects
 from warpvdw.engine.terms import (
@@ -56,7 +57,7 @@ STATUS_REASONS = {
 
 @functools.lru_cache(maxsize=None)
 def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str,
-                      heat_in_forces: bool = True) -> SimpleNamespace:
+                      heat_in_forces: bool = True, listed: bool = False) -> SimpleNamespace:
     """Warp kernels for one effect set: ``pilot_density``, ``adaptive_length`` (ADKE),
     ``density``, ``stress``, ``forces`` and the types ``vec``, ``mat``, ``stress_t``.
 
@@ -67,22 +68,31 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str,
         mode: neighbour mode, ``"groups"`` or ``"zplanes"`` (see `warpvdw.engine.neighbours`).
         heat_in_forces: sum the conduction pair in the force pass (False under the split
             scheme, `warpvdw.engine.conduction_split`, which integrates it apart).
+        listed: the density pass writes each particle's neighbours within the largest support
+            into a `warpvdw.engine.neighbour_list.NeighbourList`, and the later passes that
+            search that far read it instead of filtering the grid's candidates again
+            (`neighbour_list.uses_list`).
     """
     vec = wp.types.vector(dim, scalar)
     mat = wp.types.matrix((dim, dim), scalar)
     tensor = effects.tensor_stress
     stress_t = mat if tensor else scalar
     types = SimpleNamespace(vec=vec, mat=mat, stress_t=stress_t)
-    density = _density_pass(effects, dim, scalar, mode, types)
-    stress = _stress_pass(effects, dim, scalar, mode, types)
-    forces = _force_pass(effects, dim, scalar, mode, types, heat_in_forces)
+    listed = listed and uses_list(effects)
+    density = _density_pass(effects, dim, scalar, mode, types, listed)
+    stress = _stress_pass(effects, dim, scalar, mode, types, listed)
+    forces = _force_pass(effects, dim, scalar, mode, types, heat_in_forces,
+                         listed and not effects.cohesion_in_density_pass)
     pilot, length = adaptive_h.kernels(dim, scalar, mode)
     return SimpleNamespace(pilot_density=pilot, adaptive_length=length, density=density,
                            stress=stress, forces=forces, vec=vec, mat=mat, stress_t=stress_t)
 
 
-def _density_pass(effects: Effects, dim: int, scalar, mode: str, t):
-    """Pass 1: rho (and rhobar; with the fused cohesion, its pair force and work)."""
+def _density_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool):
+    """Pass 1: rho (and rhobar; with the fused cohesion, its pair force and work). When
+    ``listed`` it also writes the neighbour list: every candidate j closer than
+    ``list_radius``, in the grid's visiting order, at ``nbr[c * n + tid]`` (c < capacity; the
+    count may exceed it, and the later passes then search the grid for that particle)."""
     vec = t.vec
     kernel_w, _ = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
@@ -100,7 +110,9 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t):
                 status: wp.array(dtype=wp.int32), mass: wp.array(dtype=scalar), box: vec,
                 h0: scalar, H0: scalar, hs: wp.array(dtype=scalar), a: scalar,
                 rho: wp.array(dtype=scalar), rhobar: wp.array(dtype=scalar),
-                dvdt: wp.array(dtype=vec), dudt: wp.array(dtype=scalar)):
+                dvdt: wp.array(dtype=vec), dudt: wp.array(dtype=scalar),
+                nbr: wp.array(dtype=wp.int32), nbr_count: wp.array(dtype=wp.int32),
+                capacity: int, list_radius: scalar):
         tid = wp.tid()
         i = wp.hash_grid_point_id(grid, tid)
         r = replica[i]
@@ -109,6 +121,7 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t):
         xi = x[i]
         s_h = zero
         s_H = zero
+        listed_count = int(0)
         if wp.static(fused):
             vi = v[i]
             grad_sum = vec()
@@ -116,6 +129,11 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t):
         for j in neighbours(grid, points[i], qr, r):
             d = min_image(xi - x[j], box)
             rr = wp.dot(d, d)
+            if wp.static(listed):
+                if rr < list_radius * list_radius:
+                    if listed_count < capacity:
+                        nbr[listed_count * nbr_count.shape[0] + tid] = j
+                    listed_count += 1
             h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
             dist = wp.sqrt(rr)
             if rr < h_ij * h_ij:
@@ -126,6 +144,8 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t):
                     if wp.static(fused):
                         grad_sum, work = fused_pair(grad_sum, work, mass[j], dist, H_ij, d,
                                                     vi - v[j])
+        if wp.static(listed):
+            nbr_count[tid] = listed_count
         rho[i] = s_h
         if wp.static(with_cohesion):
             rhobar[i] = s_H
@@ -139,8 +159,9 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t):
     return density
 
 
-def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t):
-    """Pass 2: the equation of state and, with a tensor stress, the gradient pass."""
+def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool):
+    """Pass 2: the equation of state and, with a tensor stress, the gradient pass (over the
+    density pass's neighbour list when ``listed``)."""
     vec, mat, stress_t = t.vec, t.mat, t.stress_t
     _, kernel_f = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
@@ -155,6 +176,25 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t):
     tensor = effects.tensor_stress
     zero = scalar(0.0)
 
+    @wp.func
+    def gradient_pair(G: mat, g: vec, lap: scalar, i: int, j: int, xi: vec, vi: vec,
+                      rb_i: scalar, x: wp.array(dtype=vec), v: wp.array(dtype=vec),
+                      mass: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
+                      rhobar: wp.array(dtype=scalar), hs: wp.array(dtype=scalar), box: vec,
+                      h0: scalar, H0: scalar):
+        """One neighbour's part of the velocity gradient and of grad / laplacian rhobar."""
+        d = min_image(xi - x[j], box)
+        rr = wp.dot(d, d)
+        h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
+        dist = wp.sqrt(rr)
+        if wp.static(with_viscosity):
+            if rr < h_ij * h_ij:
+                G = visc_gradient(G, mass[j], rho[j], v[j] - vi, -kernel_f(dist, h_ij) * d)
+        if wp.static(with_capillary):
+            if rr < H_ij * H_ij:
+                g, lap = cap_gradient(g, lap, mass[j], rhobar[j], rb_i, kernel_f(dist, H_ij), d)
+        return G, g, lap
+
     @wp.kernel(enable_backward=False, module="unique")
     def stress(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
                x: wp.array(dtype=vec), v: wp.array(dtype=vec), u: wp.array(dtype=scalar),
@@ -166,7 +206,8 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t):
                temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
                stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
                velocity_gradient: wp.array(dtype=mat), grad_rhobar: wp.array(dtype=vec),
-               lap_rhobar: wp.array(dtype=scalar)):
+               lap_rhobar: wp.array(dtype=scalar), nbr: wp.array(dtype=wp.int32),
+               nbr_count: wp.array(dtype=wp.int32), capacity: int):
         tid = wp.tid()
         i = wp.hash_grid_point_id(grid, tid)
         r = replica[i]
@@ -187,18 +228,19 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t):
             G = mat()
             g = vec()
             lap = zero
-            for j in neighbours(grid, points[i], qr, r):
-                d = min_image(xi - x[j], box)
-                rr = wp.dot(d, d)
-                h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
-                dist = wp.sqrt(rr)
-                if wp.static(with_viscosity):
-                    if rr < h_ij * h_ij:
-                        G = visc_gradient(G, mass[j], rho[j], v[j] - vi, -kernel_f(dist, h_ij) * d)
-                if wp.static(with_capillary):
-                    if rr < H_ij * H_ij:
-                        g, lap = cap_gradient(g, lap, mass[j], rhobar[j], rb_i,
-                                              kernel_f(dist, H_ij), d)
+            searched = True
+            if wp.static(listed):
+                count = nbr_count[tid]
+                if count <= capacity:
+                    searched = False
+                    for c in range(count):
+                        G, g, lap = gradient_pair(G, g, lap, i, nbr[c * nbr_count.shape[0] + tid],
+                                                  xi, vi, rb_i, x, v, mass, rho, rhobar, hs, box,
+                                                  h0, H0)
+            if searched:
+                for j in neighbours(grid, points[i], qr, r):
+                    G, g, lap = gradient_pair(G, g, lap, i, j, xi, vi, rb_i, x, v, mass, rho,
+                                              rhobar, hs, box, h0, H0)
             ident = wp.identity(n=wp.static(dim), dtype=scalar)
             P_h = p_rep * ident
             if wp.static(with_viscosity):
@@ -220,8 +262,10 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t):
     return stress
 
 
-def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces: bool = True):
-    """Pass 3: every term adds its pair contribution to dv/dt and du/dt, in a fixed order."""
+def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces: bool = True,
+                listed: bool = False):
+    """Pass 3: every term adds its pair contribution to dv/dt and du/dt, in a fixed order
+    (over the density pass's neighbour list when ``listed``)."""
     vec, stress_t = t.vec, t.stress_t
     _, kernel_f = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
@@ -238,6 +282,40 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
                                      effects.conduction and heat_in_forces, effects.anti_clumping)
     zero = scalar(0.0)
 
+    @wp.func
+    def force_pair(acc: vec, du: scalar, phi: scalar, i: int, j: int, xi: vec, vi: vec,
+                   A_hi: stress_t, A_Hi: stress_t, x: wp.array(dtype=vec),
+                   v: wp.array(dtype=vec), mass: wp.array(dtype=scalar), box: vec, h0: scalar,
+                   H0: scalar, hs: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
+                   temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
+                   stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
+                   alpha: scalar, beta: scalar, conductivity: scalar, core_strength: scalar,
+                   core_radius: scalar):
+        """One neighbour j != i: each active term's pair contribution, in the fixed order."""
+        d = min_image(xi - x[j], box)
+        rr = wp.dot(d, d)
+        h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
+        dist = wp.sqrt(rr)
+        m_j = mass[j]
+        vij = vi - v[j]
+        if rr < h_ij * h_ij:
+            f_h = kernel_f(dist, h_ij)
+            grad_w = -f_h * d
+            acc, du = repulsion_pair(acc, du, m_j, A_hi + stress_h[j], vij, grad_w)
+            if wp.static(with_av):
+                acc, du = av_pair(acc, du, m_j, vij, d, rr, h_ij, sound_speed[i],
+                                  sound_speed[j], rho[i], rho[j], alpha, beta, grad_w)
+            if wp.static(with_heat):
+                du = heat_pair(du, m_j, rho[i], rho[j], conductivity, temperature[i],
+                               temperature[j], f_h)
+        if wp.static(cohesion_tensor):
+            if rr < H_ij * H_ij:
+                acc, du = cohesion_pair(acc, du, m_j, A_Hi + stress_H[j], vij,
+                                        -kernel_f(dist, H_ij) * d)
+        if wp.static(with_core):
+            acc, phi = core_pair(acc, phi, rr, d, mass[i], core_strength, core_radius)
+        return acc, du, phi
+
     @wp.kernel(enable_backward=False, module="unique")
     def forces(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
                x: wp.array(dtype=vec), v: wp.array(dtype=vec),
@@ -249,7 +327,8 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
                alpha: scalar, beta: scalar, conductivity: scalar,
                core_strength: scalar, core_radius: scalar,
                dvdt: wp.array(dtype=vec), dudt: wp.array(dtype=scalar),
-               core_energy: wp.array(dtype=scalar)):
+               core_energy: wp.array(dtype=scalar), nbr: wp.array(dtype=wp.int32),
+               nbr_count: wp.array(dtype=wp.int32), capacity: int):
         tid = wp.tid()
         i = wp.hash_grid_point_id(grid, tid)
         r = replica[i]
@@ -265,33 +344,28 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
             acc = vec()
             du = zero
         phi = zero
+        A_Hi = A_hi
         if wp.static(cohesion_tensor):
             A_Hi = stress_H[i]
-        for j in neighbours(grid, points[i], qr, r):
-            if j == i:
-                continue
-            d = min_image(xi - x[j], box)
-            rr = wp.dot(d, d)
-            h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
-            dist = wp.sqrt(rr)
-            m_j = mass[j]
-            vij = vi - v[j]
-            if rr < h_ij * h_ij:
-                f_h = kernel_f(dist, h_ij)
-                grad_w = -f_h * d
-                acc, du = repulsion_pair(acc, du, m_j, A_hi + stress_h[j], vij, grad_w)
-                if wp.static(with_av):
-                    acc, du = av_pair(acc, du, m_j, vij, d, rr, h_ij, sound_speed[i],
-                                      sound_speed[j], rho[i], rho[j], alpha, beta, grad_w)
-                if wp.static(with_heat):
-                    du = heat_pair(du, m_j, rho[i], rho[j], conductivity, temperature[i],
-                                   temperature[j], f_h)
-            if wp.static(cohesion_tensor):
-                if rr < H_ij * H_ij:
-                    acc, du = cohesion_pair(acc, du, m_j, A_Hi + stress_H[j], vij,
-                                            -kernel_f(dist, H_ij) * d)
-            if wp.static(with_core):
-                acc, phi = core_pair(acc, phi, rr, d, mass[i], core_strength, core_radius)
+        searched = True
+        if wp.static(listed):
+            count = nbr_count[tid]
+            if count <= capacity:
+                searched = False
+                for c in range(count):
+                    j = nbr[c * nbr_count.shape[0] + tid]
+                    if j != i:
+                        acc, du, phi = force_pair(acc, du, phi, i, j, xi, vi, A_hi, A_Hi, x, v,
+                                                  mass, box, h0, H0, hs, rho, temperature,
+                                                  sound_speed, stress_h, stress_H, alpha, beta,
+                                                  conductivity, core_strength, core_radius)
+        if searched:
+            for j in neighbours(grid, points[i], qr, r):
+                if j != i:
+                    acc, du, phi = force_pair(acc, du, phi, i, j, xi, vi, A_hi, A_Hi, x, v, mass,
+                                              box, h0, H0, hs, rho, temperature, sound_speed,
+                                              stress_h, stress_H, alpha, beta, conductivity,
+                                              core_strength, core_radius)
         dvdt[i] = acc
         dudt[i] = du
         if wp.static(with_core):

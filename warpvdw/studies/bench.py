@@ -37,12 +37,16 @@ EFFECT_SETS = {
     "cohesion": (dict(cohesion=True, thermostat=False), dict()),
 }
 
+#: --neighbour-lists choices: Batch(neighbour_list=...)
+NEIGHBOUR_LISTS = {"auto": None, "on": True, "off": False}
+
 
 def build_batch(n_replicas: int, n_particles: int, effect_set: str, integrator: str,
                 precision: str, device: str, neighbour_mode: str = "zplanes", dt: float = 0.02,
-                H_over_h: float = 2.0, mean_density: float = 0.6):
+                H_over_h: float = 2.0, mean_density: float = 0.6, neighbour_list: str = "auto"):
     """A benchmark batch (see the module docstring); ``H_over_h`` and ``mean_density`` set the
-    neighbour count (about pi H^2 rho within H in 2D)."""
+    neighbour count (about pi H^2 rho within H in 2D); ``neighbour_list`` is one of
+    `NEIGHBOUR_LISTS` (`Batch`'s ``neighbour_list``)."""
     eff_over, phys_over = EFFECT_SETS[effect_set]
     params = SceneParameters(n_particles=n_particles, mean_density=mean_density, aspect_ratio=1.0,
                              H=2.5 * H_over_h)
@@ -54,7 +58,8 @@ def build_batch(n_replicas: int, n_particles: int, effect_set: str, integrator: 
     effects = Effects(**eff_over)
     return Batch(positions, None, temperature=0.8, box=box, target_temperature=0.8,
                  gradient_coefficient=1.0, physics=physics, effects=effects, integrator=integrator,
-                 dt=dt, device=device, precision=precision, neighbour_mode=neighbour_mode)
+                 dt=dt, device=device, precision=precision, neighbour_mode=neighbour_mode,
+                 neighbour_list=NEIGHBOUR_LISTS[neighbour_list])
 
 
 def time_batch(batch, steps: int, warmup: int) -> float:
@@ -142,6 +147,9 @@ def main(argv=None) -> int:
     parser.add_argument("--integrators", nargs="+", choices=["verlet", "rk4"], default=["verlet"])
     parser.add_argument("--precisions", nargs="+", choices=["float32", "float64"], default=["float32"])
     parser.add_argument("--neighbour-modes", nargs="+", choices=["groups", "zplanes"], default=["zplanes"])
+    parser.add_argument("--neighbour-lists", nargs="+", choices=list(NEIGHBOUR_LISTS),
+                        default=["auto"], help="the density pass's neighbour list (auto: where a "
+                        "later pass searches the largest support); on off compares the two")
     parser.add_argument("--H-over-h", type=float, nargs="+", default=[2.0],
                         help="cohesive over repulsive support radius (neighbour count ~ (H/h)^2)")
     parser.add_argument("--mean-densities", type=float, nargs="+", default=[0.6],
@@ -162,33 +170,39 @@ def main(argv=None) -> int:
     print(f"command: {cmd}")
     print(f"device:  {device_description(device)}")
     header = (f"{'R x N':>14} {'particles':>10} {'effects':>11} {'integ':>6} {'prec':>7} {'mode':>7} "
-              f"{'H/h':>4} {'rho':>4} {'nbrs(H)':>7} {'ms/step':>9} {'particle-steps/s':>17}")
+              f"{'list':>4} {'H/h':>4} {'rho':>4} {'nbrs(H)':>7} {'ms/step':>9} "
+              f"{'particle-steps/s':>17}")
     print(header)
     rows = []
     import itertools
 
     import warp as wp
 
-    for (R, N), ratio, rho0 in itertools.product(args.shapes, args.H_over_h, args.mean_densities):
+    for (R, N), ratio, rho0, listed in itertools.product(args.shapes, args.H_over_h,
+                                                         args.mean_densities, args.neighbour_lists):
         for eff in args.effects:
             for integ in args.integrators:
                 for prec in args.precisions:
                     for mode in args.neighbour_modes:
                         batch = build_batch(R, N, eff, integ, prec, device, mode,
-                                            H_over_h=ratio, mean_density=rho0)
+                                            H_over_h=ratio, mean_density=rho0,
+                                            neighbour_list=listed)
                         sec = time_batch(batch, args.steps, args.warmup)
                         nb = neighbour_count(batch) if N <= 65536 else float("nan")
                         row = dict(replicas=R, particles_per_replica=N, particles=R * N, effects=eff,
                                    integrator=integ, precision=prec, neighbour_mode=mode,
                                    H_over_h=ratio, mean_density=rho0,
-                                   neighbours_H=nb, seconds_per_step=sec,
+                                   neighbour_list=listed,
+                                   list_capacity=batch.neighbour_list.capacity, neighbours_H=nb, seconds_per_step=sec,
                                    particle_steps_per_second=R * N / sec,
                                    device=device_description(device), command=cmd)
                         rows.append(row)
+                        on = "on" if batch.neighbour_list.capacity else "off"
                         print(f"{R:>6} x {N:<7} {R * N:>10} {eff:>11} {integ:>6} {prec:>7} {mode:>7} "
-                              f"{ratio:>4.1f} {rho0:>4.2f} {nb:>7.1f} {1e3 * sec:>9.3f} "
+                              f"{on:>4} {ratio:>4.1f} {rho0:>4.2f} {nb:>7.1f} {1e3 * sec:>9.3f} "
                               f"{R * N / sec:>17.3e}", flush=True)
                         if (args.baseline and integ == "verlet" and mode == args.neighbour_modes[0]
+                                and listed == args.neighbour_lists[0]
                                 and prec == args.precisions[0] and R * N <= args.baseline_max_particles):
                             base_sec = time_baseline(batch, steps=2)
                             rows.append(dict(row, integrator="verlet", precision="float64",
@@ -197,7 +211,7 @@ def main(argv=None) -> int:
                                              particle_steps_per_second=R * N / base_sec,
                                              speedup_of_warp=base_sec / sec))
                             print(f"{R:>6} x {N:<7} {R * N:>10} {eff:>11} {'verlet':>6} {'float64':>7} "
-                                  f"{'numpy':>7} {ratio:>4.1f} {rho0:>4.2f} {nb:>7.1f} "
+                                  f"{'numpy':>7} {'':>4} {ratio:>4.1f} {rho0:>4.2f} {nb:>7.1f} "
                                   f"{1e3 * base_sec:>9.3f} {R * N / base_sec:>17.3e}"
                                   f"   (warp is {base_sec / sec:.1f}x faster)", flush=True)
                         if args.profile and not wp.get_device(batch.device).is_cpu:

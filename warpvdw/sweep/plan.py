@@ -13,7 +13,11 @@ from warpvdw.scenes.parameters import needed_effects
 from warpvdw.scenes.time_step import time_step_for_scene
 from warpvdw.schema import config_hash
 from warpvdw.sweep.config import SweepConfig
-from warpvdw.sweep.resources import BYTES_PER_PARTICLE, estimated_seconds, replica_bytes
+from warpvdw.sweep.resources import (
+    device_bytes_per_particle,
+    estimated_seconds,
+    replica_bytes,
+)
 
 #: Default replicas per batch on Warp's (single-threaded) CPU device.
 CPU_BATCH_REPLICAS = 64
@@ -86,7 +90,7 @@ def default_batch_size(params, device: str, free_memory: int | None = None) -> i
 
     CPU: `CPU_BATCH_REPLICAS` (for several worker processes see `cpu_batch_size`). CUDA:
     about `GPU_TARGET_PARTICLES` particles per batch, capped so the batch uses at most half
-    the free device memory (`BYTES_PER_PARTICLE` each).
+    the free device memory (`device_bytes_per_particle` each).
 
     Args:
         params: `SceneParameters` (n_particles, precision).
@@ -105,7 +109,7 @@ def default_batch_size(params, device: str, free_memory: int | None = None) -> i
         except Exception:  # pragma: no cover - depends on the driver
             free_memory = 0
     if free_memory:
-        per = BYTES_PER_PARTICLE.get(params.precision, 2048) * n
+        per = device_bytes_per_particle(params) * n
         size = min(size, max(1, int(0.5 * free_memory // per)))
     return size
 

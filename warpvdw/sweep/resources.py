@@ -8,11 +8,12 @@ from __future__ import annotations
 import math
 import os
 
+from warpvdw.engine.neighbour_list import list_capacity
 from warpvdw.scenes.parameters import needed_effects
 from warpvdw.scenes.time_step import time_step_for_scene
 
 #: Conservative device memory per particle (bytes): every array of a batch, the hash grid and
-#: the RK4 stages.
+#: the RK4 stages; the neighbour list comes on top (`device_bytes_per_particle`).
 BYTES_PER_PARTICLE = {"float32": 1024, "float64": 2048}
 #: Host memory per replica and sample (bytes): the energy series, the phase samples of the
 #: verdicts and, for a slab, three profiles of 128 bins.
@@ -30,10 +31,22 @@ def host_memory() -> int:
         return 0
 
 
+def device_bytes_per_particle(params) -> int:
+    """Device bytes a particle of ``params`` (`SceneParameters`) takes: `BYTES_PER_PARTICLE`
+    plus, as if it were on, the neighbour list (4 bytes an entry,
+    `warpvdw.engine.neighbour_list.list_capacity` entries; at most the largest support of any
+    effect set, so an upper bound)."""
+    physics = params.physics()
+    radius = max(physics.h, physics.H) * (physics.h_max_factor if physics.adaptive_h else 1.0)
+    capacity = list_capacity(physics, radius, params.mass, params.mean_density / params.mass,
+                             physics.dim)
+    return BYTES_PER_PARTICLE.get(params.precision, 2048) + 4 * (capacity + 1)
+
+
 def replica_bytes(params) -> tuple[int, int]:
     """(device bytes, host bytes) of one replica of ``params`` (resolved n_particles)."""
     n_samples = params.steps // params.sample_every + 1
-    device = BYTES_PER_PARTICLE.get(params.precision, 2048) * int(params.n_particles)
+    device = device_bytes_per_particle(params) * int(params.n_particles)
     return device, SERIES_BYTES_PER_SAMPLE * n_samples
 
 
@@ -57,10 +70,10 @@ def memory_problems(params, replicas_per_batch: int, memory: int | None = None) 
                    f"{_gib(memory)}; allowed: steps / sample_every <= "
                    f"{int(limit // SERIES_BYTES_PER_SAMPLE)}")
     if dev > limit:
+        per = device_bytes_per_particle(params)
         out.append(f"n_particles: got {params.n_particles}; one replica needs about {_gib(dev)} "
-                   f"(~{BYTES_PER_PARTICLE.get(params.precision, 2048)} bytes a particle), more "
-                   f"than {HOST_MEMORY_SHARE:g} x this machine's {_gib(memory)}; allowed: "
-                   f"n_particles <= {int(limit // BYTES_PER_PARTICLE.get(params.precision, 2048))}")
+                   f"(~{per} bytes a particle), more than {HOST_MEMORY_SHARE:g} x this "
+                   f"machine's {_gib(memory)}; allowed: n_particles <= {int(limit // per)}")
     elif replicas_per_batch * (dev + host) > limit and not out:
         fit = max(1, int(limit // (dev + host)))
         out.append(f"batch_size: {replicas_per_batch} replicas a batch need "

@@ -1,0 +1,127 @@
+"""The density pass's neighbour list (`warpvdw.engine.neighbour_list`): it holds exactly the
+pairs within the largest support (against a brute-force NumPy search with the minimum image),
+the rates and a trajectory are bit for bit the same with and without it, also when particles
+overflow its capacity, and its capacity covers a fluid at close packing."""
+
+import numpy as np
+import pytest
+
+from test_rates_vs_reference import CASES, configuration
+from warpvdw import Batch, Effects, Physics
+from warpvdw.engine.neighbour_list import NeighbourList, list_capacity, uses_list
+
+LISTED_CASES = ["repulsive", "capillary", "viscosity", "all", "all_adaptive"]
+
+
+def make_batch(dim, case, precision="float32", listed=True, **kw):
+    phys_over, eff_over, _ = CASES[case]
+    h, H = (2.5, 5.0) if dim == 2 else (2.0, 4.0)
+    if "adaptive" in case:
+        h, H = (2.5, 5.0) if dim == 2 else (1.0, 2.0)
+        phys_over = {**phys_over, "core_radius": min(phys_over.get("core_radius", h), h)}
+    physics = Physics(dim=dim, h=h, H=H, **phys_over)
+    effects = Effects(**{**Effects(cohesion=True).as_dict(), **eff_over})
+    x, v, u, m, box = configuration(dim)
+    return Batch(x, v, u, masses=m, box=box, target_temperature=1.0,
+                 gradient_coefficient=[1.5, 0.7], physics=physics, effects=effects, device="cpu",
+                 precision=precision, neighbour_list=listed, **kw), (x, box)
+
+
+def assert_same_rates(a, b):
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_list_holds_exactly_the_pairs_within_the_support(dim):
+    batch, (x, box) = make_batch(dim, "all")
+    batch.evaluate_rates()
+    nl = batch.neighbour_list
+    n, N = batch.n_total, batch.n_per_replica
+    counts = nl.counts.numpy()
+    table = nl.neighbours.numpy().reshape(nl.capacity, n)
+    owner = _thread_particles(batch)
+    assert sorted(owner) == list(range(n)), "every particle is visited by one thread"
+    assert counts.max() <= nl.capacity
+    flat = x.reshape(n, dim)
+    for tid, i in enumerate(owner):
+        r = i // N
+        d = flat[r * N:(r + 1) * N] - flat[i]
+        d -= box * np.round(d / box)
+        within = r * N + np.flatnonzero((d * d).sum(axis=1) < nl.radius**2)
+        listed = table[: counts[tid], tid]
+        assert len(set(listed.tolist())) == len(listed), f"particle {i} listed a pair twice"
+        assert set(listed.tolist()) == set(within.tolist()), f"particle {i}"
+
+
+def _thread_particles(batch):
+    """hash_grid_point_id for every thread, through a one-line kernel."""
+    import warp as wp
+
+    @wp.kernel
+    def ids(grid: wp.uint64, out: wp.array(dtype=wp.int32)):
+        tid = wp.tid()
+        out[tid] = wp.hash_grid_point_id(grid, tid)
+
+    out = wp.zeros(batch.n_total, dtype=wp.int32, device=batch.device)
+    wp.launch(ids, dim=batch.n_total, inputs=[batch.grid.id, out], device=batch.device)
+    return out.numpy()
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("case", LISTED_CASES)
+def test_rates_are_bit_for_bit_those_without_the_list(dim, case):
+    listed, _ = make_batch(dim, case, listed=True)
+    plain, _ = make_batch(dim, case, listed=False)
+    assert listed.neighbour_list.capacity > 0 and plain.neighbour_list.capacity == 0
+    assert_same_rates(listed.evaluate_rates(), plain.evaluate_rates())
+
+
+def test_overflowing_particles_search_the_grid_and_give_the_same_rates():
+    plain, _ = make_batch(2, "all", precision="float64", listed=False)
+    listed, _ = make_batch(2, "all", precision="float64", listed=True)
+    full = listed.neighbour_list
+    listed.evaluate_rates()
+    counts = full.counts.numpy()
+    small = int(np.median(counts))               # about half the particles overflow
+    listed.neighbour_list = NeighbourList(listed.n_total, small, full.radius, listed.device)
+    got = listed.evaluate_rates()
+    over = listed.neighbour_list.overflowed()
+    assert 0.2 * listed.n_total < over < 0.8 * listed.n_total
+    assert_same_rates(got, plain.evaluate_rates())
+
+
+def test_trajectory_is_the_same_with_and_without_the_list():
+    runs = []
+    for listed in (True, False):
+        batch, _ = make_batch(2, "all", listed=listed, dt=0.01)
+        batch.step(15)
+        runs.append(batch.state())
+    for key in ("positions", "velocities", "internal_energy"):
+        np.testing.assert_array_equal(runs[0][key], runs[1][key], err_msg=key)
+
+
+def test_default_lists_only_where_a_later_pass_searches_the_largest_support():
+    assert uses_list(Effects(cohesion=True, capillary=True))
+    assert uses_list(Effects(cohesion=False))
+    assert not uses_list(Effects(cohesion=True))        # fused: the force pass searches only h
+    fused, _ = make_batch(2, "cohesion", listed=None)
+    tensor, _ = make_batch(2, "capillary", listed=None)
+    assert fused.neighbour_list.capacity == 0 and tensor.neighbour_list.capacity > 0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_capacity_covers_a_lattice_at_close_packing(dim):
+    """A square/cubic lattice at number density 1 / (b m) (rho b = 1, where a replica is
+    frozen): the densest state a running replica can reach has fewer neighbours within the
+    support than the capacity, and no more than it by the margin."""
+    physics = Physics(dim=dim, h=2.0, H=4.0)
+    mass = 0.25
+    spacing = (physics.b * mass) ** (1.0 / dim)
+    radius = physics.H
+    k = np.arange(-int(radius / spacing) - 2, int(radius / spacing) + 3)
+    grid = np.stack(np.meshgrid(*[k] * dim), axis=-1).reshape(-1, dim) * spacing
+    neighbours = int(((grid**2).sum(axis=1) < radius**2).sum())    # includes the particle
+    capacity = list_capacity(physics, radius, mass, 0.0, dim)
+    assert neighbours <= capacity <= 1.35 * neighbours
