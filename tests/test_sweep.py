@@ -117,7 +117,12 @@ def test_tiling_shapes():
     assert sw.default_batch_size(cfg.params, "cpu") == sw.CPU_BATCH_REPLICAS
     assert sw.default_batch_size(cfg.params, "cuda:0", free_memory=80 * 2**30) == \
         sw.GPU_TARGET_PARTICLES // 64
-    assert sw.default_batch_size(cfg.params, "cuda:0", free_memory=2**20) == 8  # memory-capped
+    # memory-capped: at most half the free memory, the neighbour list included
+    from warpvdw.sweep.resources import device_bytes_per_particle
+    per_replica = device_bytes_per_particle(cfg.params) * 64
+    assert device_bytes_per_particle(cfg.params) > 1024 + 4 * 50    # the list is counted
+    assert sw.default_batch_size(cfg.params, "cuda:0", free_memory=2**20) == \
+        (2**19) // per_replica
 
 
 # ----------------------------------------------------------------------------- run, files, resume
