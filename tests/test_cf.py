@@ -1,11 +1,12 @@
-"""The netCDF files a sweep leaves are CF-1.8 by the IOOS compliance-checker (offline): its batch
-files and analyze's derived.nc (the consolidated file: tests/test_consolidate.py). The CF form
-(integer verdict flags, the time axis as ``sample_time``, string axes as labels) reads back to
-the schema's form, and files written before it (string verdicts, a ``time`` axis) read the same.
+"""The netCDF files the package leaves are CF-1.8 by the IOOS compliance-checker (offline): a
+sweep's batch files and analyze's derived.nc (the consolidated file: tests/test_consolidate.py),
+the file of ``warpvdw scene`` and those of ``warpvdw verify``. The CF form (integer verdict
+flags, the time axis as ``sample_time``, string axes as labels) reads back to the schema's form,
+and files written before it (string verdicts, a ``time`` axis) read the same.
 
 Two small real sweeps on Warp's CPU device: sweeps/quick.yaml shrunk to 20 steps (a slab:
 profiles over x_bin, phase_samples over phase_quantity) and the tests' tiny quench sweep
-(M = 0 and M > 0 batches, domain sizes over time)."""
+(M = 0 and M > 0 batches, domain sizes over time); scenes and validation cases of 20 steps."""
 
 import shutil
 from pathlib import Path
@@ -16,11 +17,15 @@ import numpy as np
 import pytest
 import xarray as xr
 import yaml
+from conftest import TINY_SWEEP, cf_check
 
+import warpvdw.scenes.runner
 from warpvdw import sweep as sw
 from warpvdw.analysis.report import analyze
+from warpvdw.cli import main
+from warpvdw.io import write_dataset_atomic
 from warpvdw.schema import FILE_TIME, decode_dataset, encode_dataset, open_dataset
-from conftest import TINY_SWEEP, cf_check
+from warpvdw.studies import validation
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -141,3 +146,72 @@ def test_files_written_before_the_cf_layout_read_the_same(sweeps, tmp_path):
         assert (old / "report" / table).read_text() == (new / "report" / table).read_text()
     assert sw.run_sweep(old / "sweep.yaml", old, progress=False).skipped   # nothing to redo
     assert (old / "index.csv").read_text() == (new / "index.csv").read_text()
+
+
+#: 20 production steps, 2 samples: enough for every variable of a scene's file.
+SHORT = ["--set", "equilibration_steps=10", "--set", "steps=20", "--set", "sample_every=10"]
+
+
+def _keep_datasets(monkeypatch, module) -> list:
+    """Make ``module.run_scene`` record the datasets it returns (the in-memory form)."""
+    real, kept = module.run_scene, []
+
+    def run_scene(*args, **kw):
+        kept.append(real(*args, **kw))
+        return kept[-1]
+
+    monkeypatch.setattr(module, "run_scene", run_scene)
+    return kept
+
+
+def _assert_cf_form_reads_back(path, ds, tmp_path):
+    """``path`` passes CF-1.8, holds the CF form (int8 verdict flags, ``sample_time``) and
+    reads back (`open_dataset`) as ``ds``."""
+    passed, problems = cf_check(path, tmp_path)
+    assert passed and not problems, (path.name, problems)
+    with xr.open_dataset(path) as raw:
+        assert raw.status.dtype == np.int8 and raw.vapour_status.dtype == np.int8
+        assert "time" not in raw.variables and raw.sizes[FILE_TIME] == ds.sizes["time"]
+    with open_dataset(path) as back:
+        back = back.load()
+    assert back.status.values.tolist() == ds.status.values.astype(str).tolist()
+    xr.testing.assert_equal(back, ds)
+
+
+@pytest.mark.parametrize("name, settings", [("quench", ["--set", "n_particles=120"]),
+                                            ("slab", [])])
+def test_scene_file_passes_cf_1_8_and_reads_back(name, settings, tmp_path, monkeypatch):
+    """`warpvdw scene NAME --out DIR` writes DIR/NAME.nc in the CF form; `open_dataset` gives
+    the dataset `run_scene` returned; the same dataset written in the earlier layout (string
+    verdicts, ``time``) reads the same."""
+    kept = _keep_datasets(monkeypatch, warpvdw.scenes.runner)
+    out = tmp_path / name
+    assert main(["scene", name, *SHORT, *settings, "--replicas", "2", "--device", "cpu",
+                 "--out", str(out), "--quiet"]) == 0
+    (ds,) = kept
+    assert ds.status.dtype.kind in "OU" and "time" in ds.dims      # the in-memory form
+    _assert_cf_form_reads_back(out / f"{name}.nc", ds, tmp_path)
+    old = write_dataset_atomic(ds, tmp_path / "old.nc")
+    with xr.open_dataset(old) as raw:
+        assert raw.status.dtype.kind in "OU" and "time" in raw.dims
+    with open_dataset(old) as back:
+        xr.testing.assert_equal(back.load(), ds)
+
+
+def test_verify_files_pass_cf_1_8_and_read_back(tmp_path, monkeypatch):
+    """`warpvdw verify --out DIR` writes each case's dataset (a slab, the widths slab over
+    three M, a droplet) in the CF form, reading back as the case's dataset; the cases are
+    `validation.cases(quick=True)` cut to 20 steps (the full --quick takes about a minute)."""
+    quick = validation.cases(quick=True)
+    tiny = {k: dict(c, params=c["params"].replace(equilibration_steps=10, steps=20,
+                                                  sample_every=10)) for k, c in quick.items()}
+    monkeypatch.setattr(validation, "cases", lambda quick=False: tiny)
+    kept = _keep_datasets(monkeypatch, validation)
+    only = ["slab", "widths", min(k for k in tiny if k.startswith("droplet"))]
+    out = tmp_path / "verify"
+    code = main(["verify", "--out", str(out), "--quick", "--device", "cpu",
+                 "--only", ",".join(only)])
+    assert code in (0, 1)                 # 1: 20 steps do not pass the physics checks
+    assert len(kept) == len(only)
+    for name, ds in zip(only, kept):
+        _assert_cf_form_reads_back(out / f"{name}.nc", ds, tmp_path)

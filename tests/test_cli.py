@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-import xarray as xr
 
 from warpvdw.cli import main
 from warpvdw.eos import coexistence, spinodal
+from warpvdw.schema import open_dataset
 
 
 def test_theory_prints_coexistence_and_spinodal(capsys):
@@ -43,7 +43,7 @@ def test_scene_run_writes_a_dataset(tmp_path):
                  "--set", "steps=20", "--set", "sample_every=10", "--set", "equilibration_steps=5",
                  "--replicas", "2", "--out", str(out), "--device", "cpu", "--quiet"])
     assert code == 0
-    ds = xr.open_dataset(out / "quench.nc")
+    ds = open_dataset(out / "quench.nc")       # the CF file decoded (tests/test_cf.py)
     assert ds.sizes["replica"] == 2 and ds.sizes["time"] == 3
     assert set(np.unique(ds.status.values)) <= {"ok", "not_separated", "unstable"}
     assert ds.attrs["device"].startswith("cpu") and ds.attrs["warp_version"]

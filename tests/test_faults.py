@@ -13,7 +13,7 @@ import pytest
 import xarray as xr
 
 import warpvdw.io
-import warpvdw.sweep.batch
+import warpvdw.schema
 import warpvdw.sweep.run
 from warpvdw import sweep as sw
 from warpvdw.sweep.directory import _locked
@@ -165,7 +165,7 @@ def test_a_failing_write_keeps_the_earlier_files_and_says_what_failed(tmp_path, 
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
         return real(ds, path)
 
-    monkeypatch.setattr(warpvdw.sweep.batch, "write_dataset_atomic", full)
+    monkeypatch.setattr(warpvdw.schema, "write_dataset_atomic", full)   # batch files: schema.write_dataset
     # --workers 1: the simulated disk is in this process
     code, stdout, _ = run_cli(["run", str(p), "--out", str(out), "--quiet", "--workers", "1"],
                               capsys)
@@ -175,7 +175,7 @@ def test_a_failing_write_keeps_the_earlier_files_and_says_what_failed(tmp_path, 
     for f in files:
         xr.open_dataset(f).close()                   # complete, readable
     assert not list((out / "batches").glob("*.tmp"))
-    monkeypatch.setattr(warpvdw.sweep.batch, "write_dataset_atomic", real)
+    monkeypatch.setattr(warpvdw.schema, "write_dataset_atomic", real)
     summary = sw.run_sweep(p, out, progress=False)
     assert summary.ok and len(summary.ran) == 1
 

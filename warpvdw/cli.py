@@ -110,9 +110,9 @@ def cmd_scene(args) -> int:
     ds = run_scene(args.name, params, n_replicas=args.replicas, device=args.device,
                    progress=not args.quiet, observers=observers)
     path = out / f"{args.name}.nc"
-    from warpvdw.io import write_dataset_atomic
+    from warpvdw.schema import write_dataset
 
-    write_dataset_atomic(ds, path)
+    write_dataset(ds, path)
     print(f"wrote {path}")
     _print_summary(ds)
     if args.render:

@@ -9,9 +9,11 @@ Coordinates: ``temperature``, ``M``, ``replica``, ``density_bin`` (centres, CF b
 ``rho_liquid_peak`` / ``rho_gas_peak`` (diagnostics); histograms over (..., density_bin); time
 series over (..., time). Units: `warpvdw.units` (CF "1" and ``reduced_units``).
 
-Files: `encode_dataset` gives the CF-1.8 form a sweep's files are written in (verdicts as
-integer flags, the time axis as `FILE_TIME`, string axes as labels), `decode_dataset` and
-`open_dataset` the form above again, for files of either layout.
+Files: `encode_dataset` gives the CF-1.8 form every dataset file of the package is written in
+(verdicts as integer flags, the time axis as `FILE_TIME`, string axes as labels; `write_dataset`
+writes it: sweep batch files, a consolidated sweep, the files of ``warpvdw scene`` and
+``warpvdw verify``), `decode_dataset` and `open_dataset` the form above again, for files of
+either layout.
 """
 
 import datetime as _dt
@@ -26,6 +28,7 @@ import xarray as xr
 from warpvdw import __version__
 from warpvdw import units as U
 from warpvdw.engine.device import device_description
+from warpvdw.io import write_dataset_atomic
 from warpvdw.scenes.coexistence import STATUS_VALUES, VAPOUR_STATUS_VALUES
 
 ATTRS = {
@@ -161,6 +164,13 @@ def decode_dataset(ds):
     if FILE_TIME in ds.dims and "time" not in ds.variables:
         ds = ds.rename({FILE_TIME: "time"})
     return ds
+
+
+def write_dataset(ds, path) -> Path:
+    """Write a dataset of this schema to the netCDF file ``path`` in its CF-1.8 form
+    (`encode_dataset`), atomically (`warpvdw.io.write_dataset_atomic`); `open_dataset` reads
+    it back. Returns ``path``."""
+    return write_dataset_atomic(encode_dataset(ds), path)
 
 
 def open_dataset(path, chunks=None):

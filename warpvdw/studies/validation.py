@@ -21,7 +21,9 @@ Runs, at T = 0.8 (exact binodal rho_l = 1.4573, rho_g = 0.0717, p_sat = 0.0492):
    cohesive range H = 5, is not thin compared to R).
 
 Writes ``validation.json`` (every number, the settings, wall times, device) and
-``validation.md`` (tables) to DIR, plus the datasets as netCDF, and prints the tables.
+``validation.md`` (tables) to DIR, plus each case's dataset as ``<case>.nc`` in the CF-1.8 form
+(`warpvdw.schema.write_dataset`; `warpvdw.schema.open_dataset` reads it back), and prints the
+tables.
 ``--quick`` runs the same cases with fewer particles and steps (about a minute on one CPU
 core): a smoke test of the pipeline, not a validation.
 """
@@ -44,9 +46,9 @@ from warpvdw import __version__
 from warpvdw.analysis.report import format_estimate
 from warpvdw.engine.device import device_description, resolve_device
 from warpvdw.eos import coexistence
-from warpvdw.io import write_dataset_atomic
 from warpvdw.scenes.parameters import SceneParameters
 from warpvdw.scenes.runner import run_scene
+from warpvdw.schema import write_dataset
 
 T_VALIDATE = 0.8
 LIQUID_TOLERANCE = 0.03
@@ -330,7 +332,7 @@ def run_validation(out_dir, device: str | None = None, quick: bool = False,
         ds = run_scene(case["scene"], case["params"], gradient_coefficients=case["gradient_coefficients"],
                        n_replicas=case["n_replicas"], device=dev, progress=progress)
         wall = time.perf_counter() - t0
-        write_dataset_atomic(ds, out / f"{name}.nc")
+        write_dataset(ds, out / f"{name}.nc")
         if name == "widths":
             summary = summarize_widths(ds)
         elif case["scene"] == "droplet":

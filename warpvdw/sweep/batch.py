@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from warpvdw.engine.device import resolve_device
-from warpvdw.io import write_dataset_atomic, write_json_atomic
+from warpvdw.io import write_json_atomic
 from warpvdw.scenes import runner as _runner
-from warpvdw.schema import ATTRS, encode_dataset, history_line
+from warpvdw.schema import ATTRS, history_line, write_dataset
 from warpvdw.sweep.config import SweepConfig
 from warpvdw.sweep.directory import (
     _verdict_counts,
@@ -32,7 +32,7 @@ def run_batch(cfg: SweepConfig, spec: BatchSpec, out_dir, device: str | None = N
     with the replica coordinate set to the batch's absolute replica indices and provenance
     attributes added: ``batch_id``, ``sweep_hash``, ``sweep_file_text``, ``sweep_file_sha256``,
     ``replica_start``, ``replica_stop``, ``complete = 1``, a ``title`` and a ``history`` line;
-    written in its CF-1.8 form (`warpvdw.schema.encode_dataset`).
+    written in its CF-1.8 form (`warpvdw.schema.write_dataset`).
 
     Returns:
         small summary: ``{"batch_id", "state": "finished", "seconds", "n_points",
@@ -70,7 +70,7 @@ def run_batch(cfg: SweepConfig, spec: BatchSpec, out_dir, device: str | None = N
                     replica_stop=np.int64(spec.replica_stop), complete=np.int32(1))
     if cfg.dt_rule:  # the batch ran at the sweep's resolved step: say so, not "fixed"
         ds.attrs.update(dt_rule=cfg.dt_rule, dt_limiting_effect=cfg.dt_limiting_effect)
-    write_dataset_atomic(encode_dataset(ds), batch_path(out_dir, spec.batch_id))
+    write_dataset(ds, batch_path(out_dir, spec.batch_id))
     with contextlib.suppress(FileNotFoundError):
         failure_path(out_dir, spec.batch_id).unlink()
     counts = _verdict_counts(ds)

@@ -4,7 +4,7 @@ The file holds the dataset `warpvdw.sweep.open_sweep` gives (every point of the 
 ones NaN with status "pending"; its global attributes are the sweep's), plus the per-batch
 provenance that is not the sweep's: one row per batch of the manifest along the dimension
 ``batch`` (`batch_table`). It is written in the package's CF-1.8 form
-(`warpvdw.schema.encode_dataset`) and atomically; `warpvdw.schema.open_dataset` reads it back.
+(`warpvdw.schema.write_dataset`: atomically); `warpvdw.schema.open_dataset` reads it back.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from warpvdw.io import OutputError, prepare_output_dir, write_dataset_atomic
-from warpvdw.schema import encode_dataset, history_line
+from warpvdw.io import OutputError, prepare_output_dir
+from warpvdw.schema import history_line, write_dataset
 from warpvdw.sweep.directory import (
     BATCHES_DIR,
     MANIFEST,
@@ -66,7 +66,7 @@ def consolidate_sweep(out_dir, path) -> Path:
                  history=history_line(f"warpvdw consolidate {out}"))
     merged.attrs = attrs
     try:
-        return write_dataset_atomic(encode_dataset(merged), path)
+        return write_dataset(merged, path)
     except OSError as exc:      # e.g. the disk full: one line, nothing left under the name
         raise OutputError(f"--out: cannot write {path} ({exc.strerror or exc})") from None
 
