@@ -22,7 +22,8 @@ def reduced(quantity: str) -> dict[str, str]:
 
 #: A count, a ratio, a fraction, an index.
 DIMENSIONLESS = {"units": "1"}
-TEMPERATURE = reduced("energy / k_b (k_b T)")
+#: k_b T is an energy; with k_b = 1 the number is the same.
+TEMPERATURE = reduced("energy / k_b")
 DENSITY = reduced("mass / length^d")
 INVERSE_DENSITY = reduced("length^d / mass")
 LENGTH = reduced("length")

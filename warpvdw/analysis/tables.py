@@ -14,10 +14,11 @@ The dataset may be lazily loaded (dask-backed, e.g. from ``xr.open_mfdataset``),
 ``time``) is built lazily and only the small reduced results, of shape (T, M) or (T, M, B),
 are computed.
 
-Units are the reduced units of the simulation: temperature k_B T / epsilon, mass density
-m / l^d (d = 2 by default), the gradient coefficient M in the units of the capillary
-pressure tensor (eq. 3), interface width in length units l, surface tension in energy per
-l^(d-1).  The van der Waals reference (binodal, spinodal, critical point) is
+Units are the reduced units of the model (a = 2, b = 0.5, k_B = 1, m = 1; `warpvdw.units`):
+temperature in energy / k_B, mass density in mass / length^d (d = 2 by default), the
+gradient coefficient M in the units of the capillary pressure tensor (eq. 3), interface width
+in length, surface tension in energy / length^(d-1); every derived variable copies its
+source's ``units`` and ``reduced_units``.  The van der Waals reference (binodal, spinodal, critical point) is
 ``warpvdw.eos`` with its default parameters (a = 2, b = 0.5, k_B = 1).
 """
 from __future__ import annotations
