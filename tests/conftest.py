@@ -5,7 +5,6 @@ import pytest
 
 import warpvdw  # sets Warp quiet; assert_index_matches uses warpvdw.open_sweep
 
-
 #: The smallest useful sweep file (2 T x 2 M x 3 replicas of 64 particles, 30 steps, 4 batches);
 #: test_config and test_sweep derive their variants from it with ``str.replace``.
 TINY_SWEEP = """\
@@ -139,3 +138,37 @@ def fail_batch_at(monkeypatch, temperature: float, M: float):
 
     monkeypatch.setattr(runner, "run_scene", broken)
     return lambda: monkeypatch.setattr(runner, "run_scene", real)
+
+
+#: The smallest text a figure may hold (points): 8 pt is 17 pixels at 150 dpi.
+READABLE_POINTS = 8
+#: Symbols the package's unit system does not define (the reduced units are a, b, k_B, m).
+UNDEFINED_UNITS = ("epsilon", "ε", "sigma", "σ")
+
+
+def assert_readable_figure(fig):
+    """Every visible axes of ``fig`` has an x and a y label that names a quantity, and none
+    uses an undefined unit symbol; every visible text (labels, ticks, legends, notes) is at
+    least READABLE_POINTS. Returns the visible axes (colour bars included)."""
+    from matplotlib.text import Text
+
+    fig.canvas.draw()       # tick labels exist once drawn
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    assert axes
+    for ax in axes:
+        if ax.get_label() == "<colorbar>":
+            labels = [ax.get_ylabel() or ax.get_xlabel()]
+        else:
+            labels = [ax.get_xlabel(), ax.get_ylabel()]
+        for label in labels:
+            assert label.strip(), (ax.get_title(), labels)
+            assert not any(u in label.lower() for u in UNDEFINED_UNITS), label
+    for t in fig.findobj(Text):
+        if t.get_visible() and t.get_text().strip() and t.get_figure() is not None:
+            assert t.get_fontsize() >= READABLE_POINTS, (t.get_text(), t.get_fontsize())
+    return axes
+
+
+def legend_texts(legend) -> list[str]:
+    """The entries of a matplotlib legend, in its order."""
+    return [t.get_text() for t in legend.get_texts()]

@@ -13,8 +13,12 @@ import xarray as xr
 dask = pytest.importorskip("dask")
 pytest.importorskip("warpvdw.eos")
 
+from conftest import assert_readable_figure, legend_texts  # noqa: E402
+
 from warpvdw import analysis as A  # noqa: E402
+from warpvdw import units as U  # noqa: E402
 from warpvdw.analysis import figures as F  # noqa: E402
+from warpvdw.analysis.report import read_tables, redraw_figures  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TC_EXACT = 32.0 / 27.0
@@ -96,7 +100,7 @@ def make_sweep(temperatures=(0.8, 0.9, 1.0, 1.1), Ms=(0.5, 1.0, 2.0, 4.0), n_rep
     hist[pend] = np.nan
 
     coords = {
-        "temperature": ("temperature", T, {"units": "reduced (k_B T / epsilon)",
+        "temperature": ("temperature", T, {**U.TEMPERATURE,
                                            "long_name": "thermostat target temperature"}),
         "M": ("M", M, {"long_name": "gradient coefficient"}),
         "replica": ("replica", np.arange(n_rep)),
@@ -116,7 +120,7 @@ def make_sweep(temperatures=(0.8, 0.9, 1.0, 1.1), Ms=(0.5, 1.0, 2.0, 4.0), n_rep
         "status": (dims3, status),
         "vapour_status": (dims3, vapour_status),
         "vapour_resolved": (dims3, vapour_good.astype(np.int8)),
-        "density_floor": ((), floor, {"long_name": "m W(0, h)", "units": "reduced (m / l^d)"}),
+        "density_floor": ((), floor, {"long_name": "m W(0, h)", **U.DENSITY}),
     }
     tt = np.broadcast_to(T[:, None, None, None], shape + (n_time,))
     mt = tt * (1 + 0.01 * rng.standard_normal(shape + (n_time,)))
@@ -497,7 +501,8 @@ def test_floor_limited_vapour_is_nan_with_its_flag_in_every_table_and_figure(tmp
     fig = F.phase_diagram(t)
     labels = fig.axes[0].get_legend_handles_labels()[1]
     assert any(lab.startswith("density floor") for lab in labels)
-    assert "vapour not resolved: 2 (T, M) points" in labels
+    assert any(lab.startswith("open: vapour not resolved")
+               and " ".join(lab.split()).endswith(" 2 (T, M) points") for lab in labels)
     # the fit needs both phases at 5 temperatures: refused, drawn as text, not as a point
     fit = A.estimate_critical_point(t)
     assert not fit.success
@@ -518,3 +523,139 @@ def test_replica_and_time_errors_are_both_reported_and_the_larger_is_quoted():
     t = A.coexistence_table(ds)
     assert t.rho_liquid_err.item() == pytest.approx(t.rho_liquid_se.item())
     assert t.rho_liquid_se_time.item() == pytest.approx(1e-5 / np.sqrt(8))
+
+
+# ----------------------------------------------------------------------------------------
+# what the figures say (issue 14)
+# ----------------------------------------------------------------------------------------
+
+def _words(unit_attrs: dict) -> set[str]:
+    """The words of a variable's reduced_units ("mass / length^d" -> {"mass", "length"})."""
+    import re
+
+    return {w.lower() for w in re.findall(r"[a-zA-Z]{2,}", unit_attrs["reduced_units"])} - {"b"}
+
+
+def _label_words(label: str) -> str:
+    return label.replace("$", "").replace("{", "").replace("}", "").lower()
+
+
+def test_every_axis_names_its_quantity_in_the_files_reduced_units():
+    """Each axis of the four analysis figures is labelled, in no undefined unit, with its
+    dimension as the data's own ``reduced_units`` say it; all text is readable."""
+    ds, _ = make_sweep()
+    t = A.coexistence_table(ds)
+    it = A.interface_table(ds)
+    figs = {"phase": F.phase_diagram(t, fit=A.estimate_critical_point(t)),
+            "hist": F.density_histograms(ds), "width": F.interface_width(it),
+            "tension": F.surface_tension(it)}
+    for fig in figs.values():
+        for ax in assert_readable_figure(fig):
+            for label in (ax.get_xlabel(), ax.get_ylabel()):
+                assert "reduced units" in label, label
+    ax = figs["phase"].axes[0]
+    y, x = _label_words(ax.get_ylabel()), _label_words(ax.get_xlabel())
+    assert y.startswith("temperature") and all(w in y for w in _words(ds.temperature.attrs))
+    assert "density" in x and all(w in x for w in _words(ds.rho_liquid.attrs if "reduced_units"
+                                                         in ds.rho_liquid.attrs else U.DENSITY))
+    ax = figs["width"].axes[0]
+    assert all(w in _label_words(ax.get_ylabel()) for w in _words(U.LENGTH))
+
+
+def test_phase_diagram_legend_follows_the_drawing_and_fill_says_what_is_a_result():
+    """Legend: the exact binodal, spinodal and critical point first, then one entry per M in
+    the table's order, then what is not a result. Filled markers are exactly the trusted
+    densities of the table; open markers sit at the temperatures without a trusted vapour
+    (floor-limited at T = 0.8, 0.9) or liquid (every replica of T = 1.0, M = 2 unstable)."""
+    from matplotlib.colors import to_rgba
+
+    Ms = (0.5, 2.0)
+    ds, truth = make_sweep(temperatures=(0.8, 0.9, 1.0, 1.1), Ms=Ms, floor=0.1, slab=False,
+                           unstable=[(2, 1, r) for r in range(6)])
+    t = A.coexistence_table(ds)
+    ax = F.phase_diagram(t).axes[0]
+    texts = legend_texts(ax.get_legend())
+    assert [s.split(" (")[0].split(":")[0] for s in texts[:3]] == [
+        "exact binodal", "exact spinodal", "exact critical point"]
+    data = [i for i, s in enumerate(texts) if s.startswith("M = ")]
+    assert [float(texts[i].split(":")[0][len("M = "):]) for i in data] == list(Ms)
+    assert data == list(range(data[0], data[0] + len(Ms)))              # together
+    not_results = [i for i, s in enumerate(texts) if s.startswith("open")]
+    assert len(not_results) == 2 and min(not_results) > max(data)
+    assert any("floor" in s for s in texts[max(data):])
+
+    points = []
+    for c in ax.containers:                        # the results, with their error bars
+        line = c.lines[0]
+        assert to_rgba(line.get_markerfacecolor()) == to_rgba(line.get_color())   # filled
+        points += list(zip(*(np.round(v, 12) for v in line.get_data())))
+    trusted = [(round(float(v), 12), round(float(T), 12)) for ph in ("liquid", "gas")
+               for T, row in zip(t.temperature.values, t[f"rho_{ph}"].values)
+               for v in row if np.isfinite(v)]
+    assert sorted(points) == sorted(trusted)
+    open_T = sorted(float(T) for line in ax.lines if line.get_marker() not in ("None", "")
+                    and line.get_markerfacecolor() == "none" for T in line.get_ydata())
+    assert open_T == [0.8, 0.9, 1.0]
+    assert truth["rho_gas"][:2].max() < 0.15 < truth["rho_gas"][2:].min()   # the premise
+
+
+@pytest.mark.parametrize("amp, pending", [((1.5, 2.0, 2.5, 3.0), [(3, 3)]),
+                                          ((3.0, 2.5, 2.0, 1.5), [])])
+def test_width_legend_lists_the_temperatures_as_their_points_lie_top_to_bottom(amp, pending):
+    """w = amp(T) M^(1/2): the widest series is on top; its temperature is listed first,
+    also when it misses its largest M (pending)."""
+    T = (0.8, 0.9, 1.0, 1.1)
+    ds, _ = make_sweep(temperatures=T, width_amp=amp, pending=pending)
+    fig = F.interface_width(A.interface_table(ds))
+    shown = [float(s.split(":")[0][len("T = "):]) for s in legend_texts(fig.axes[0].get_legend())
+             if s.startswith("T = ")]
+    assert shown == [T[i] for i in np.argsort(amp)[::-1]]
+
+
+def test_histogram_legend_and_tension_markers():
+    """Histograms: one legend, the temperatures in their order, then the exact coexistence
+    densities and the floor. Tension: measured filled, the square-gradient prediction open."""
+    ds, _ = make_sweep()
+    fig = F.density_histograms(ds)
+    (legend,) = fig.legends
+    texts = legend_texts(legend)
+    assert texts[:4] == [f"T = {T:g}" for T in ds.temperature.values]
+    assert any(s.startswith("exact coexistence") for s in texts[4:])
+    assert any("floor" in s for s in texts[4:])
+    ax = F.surface_tension(A.interface_table(ds)).axes[0]
+    for c in ax.containers:
+        mfc = c.lines[0].get_markerfacecolor()
+        assert (mfc == "none") == c.get_label().endswith("predicted"), c.get_label()
+    assert {c.get_label().rsplit(", ", 1)[1] for c in ax.containers} == {"measured", "predicted"}
+
+
+def test_critical_point_fit_reads_back_from_its_row():
+    ds, _ = make_sweep()
+    t = A.coexistence_table(ds)
+    for fit in (A.estimate_critical_point(t), A.estimate_critical_point(t.isel(temperature=[0]))):
+        back = A.CriticalPointFit.from_dict({k: str(v) for k, v in fit.to_dict().items()})
+        for k, v in fit.to_dict().items():
+            got = back.to_dict()[k]
+            assert got == v or (isinstance(v, float) and np.isnan(v) and np.isnan(got)), k
+
+
+def test_figures_redrawn_from_the_csv_tables_are_the_same(tmp_path):
+    """`redraw_figures` from a report's CSV tables alone draws the phase diagram, the width
+    and the tension figures pixel for pixel as `analyze` drew them from the sweep."""
+    from PIL import Image
+
+    ds, _ = make_sweep(temperatures=(0.7, 0.8, 0.9, 1.0, 1.1), floor=0.05,
+                       width_amp=(1.3, 1.5, 2.0, 2.5, 3.0))
+    paths = A.analyze(ds, tmp_path / "a")
+    again = tmp_path / "b"
+    again.mkdir()
+    for name in ("coexistence.csv", "critical_point.csv", "interface.csv", "interface_fit.csv"):
+        (again / name).write_bytes(open(paths[name.replace(".", "_")], "rb").read())
+    redrawn = redraw_figures(again)
+    assert set(redrawn) == {"phase_diagram_png", "interface_width_png", "surface_tension_png"}
+    for key, path in redrawn.items():
+        a = np.asarray(Image.open(paths[key]).convert("RGB"))
+        b = np.asarray(Image.open(path).convert("RGB"))
+        assert a.shape == b.shape and (a == b).all(), key
+    products = read_tables(again)
+    assert products.hist is None and float(products.table.density_floor) == 0.05

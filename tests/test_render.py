@@ -2,11 +2,21 @@
 
 import numpy as np
 import pytest
+from conftest import assert_readable_figure
 from PIL import Image
 
-from warpvdw.scenes.render import (FrameRecorder, histogram_on_phase_diagram, make_animation,
-                                   pixel_centres, pixel_grid, render_batch_density,
-                                   render_density_field, render_scene_outputs)
+from warpvdw.scenes.render import (
+    FrameRecorder,
+    combined_frame,
+    density_image,
+    histogram_on_phase_diagram,
+    make_animation,
+    pixel_centres,
+    pixel_grid,
+    render_batch_density,
+    render_density_field,
+    render_scene_outputs,
+)
 
 H = 2.5
 
@@ -144,7 +154,10 @@ def test_histogram_on_phase_diagram_writes_png(tmp_path):
     fig = histogram_on_phase_diagram(hist, c, 0.8, p, density_floor=0.25)
     _assert_png(p)
     labels = fig.axes[0].get_legend_handles_labels()[1]
-    assert "exact binodal" in labels and any("thermostat" in s for s in labels)
+    assert any(s.startswith("exact binodal") for s in labels)
+    assert any("thermostat" in s for s in labels)
+    assert any(s.startswith("exact coexistence") for s in labels)
+    assert_readable_figure(fig)
     # several temperatures, one NaN (an unstable replica) histogram
     many = np.stack([hist, hist * 0.8, np.full_like(hist, np.nan)])
     p2 = tmp_path / "many.png"
@@ -154,9 +167,21 @@ def test_histogram_on_phase_diagram_writes_png(tmp_path):
         histogram_on_phase_diagram(many, c, [0.7, 0.9], None)
 
 
+def test_scene_pictures_are_labelled_and_readable():
+    """The combined frame and the density image: every axis (the colour bar too) names its
+    quantity in reduced units, no text below 8 pt."""
+    c = np.linspace(0.0125, 1.9875, 80)
+    hist = np.exp(-((c - 1.3) / 0.1) ** 2)
+    field = np.random.default_rng(0).random((10, 20))
+    for fig in (combined_frame(field, [20.0, 10.0], hist, c, 0.8, time=1.0, density_floor=0.25),
+                density_image(field, [20.0, 10.0])):
+        for ax in assert_readable_figure(fig):
+            assert all("reduced units" in lab for lab in (ax.get_xlabel(), ax.get_ylabel()) if lab)
+
+
 def test_frame_recorder_in_a_quench_run(tmp_path):
-    from warpvdw.scenes.runner import run_scene
     from warpvdw.scenes.parameters import SceneParameters
+    from warpvdw.scenes.runner import run_scene
 
     params = SceneParameters(n_particles=100, mean_density=0.6, aspect_ratio=1.0, steps=20,
                              sample_every=10, equilibration_steps=0)
@@ -186,8 +211,8 @@ def test_frame_recorder_in_a_quench_run(tmp_path):
 
 
 def test_frame_recorder_every_and_animation(tmp_path):
-    from warpvdw.scenes.runner import run_scene
     from warpvdw.scenes.parameters import SceneParameters
+    from warpvdw.scenes.runner import run_scene
 
     params = SceneParameters(n_particles=100, mean_density=0.6, aspect_ratio=1.0, steps=20,
                              sample_every=5, equilibration_steps=0)

@@ -56,8 +56,8 @@ MAX_SHIFT_SIGMA = 3.0
 
 @dataclasses.dataclass
 class CriticalPointFit:
-    """Result of :func:`estimate_critical_point` (temperatures reduced k_B T / epsilon,
-    densities reduced mass densities; errors are 1 sigma from the covariance, inflated by
+    """Result of :func:`estimate_critical_point` (temperatures and mass densities in the
+    reduced units, `warpvdw.units`; errors are 1 sigma from the covariance, inflated by
     chi^2/dof when that exceeds 1). ``success`` False means refused: ``message`` says why and
     the fitted numbers are NaN."""
 
@@ -114,6 +114,28 @@ class CriticalPointFit:
         d["T_c_deviation_sigma"] = self.T_c_deviation_sigma
         d["rho_c_deviation_sigma"] = self.rho_c_deviation_sigma
         return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "CriticalPointFit":
+        """The fit of a `to_dict` row, e.g. one of ``critical_point.csv`` read as strings
+        (empty: NaN; ``M`` "all": None); the covariance is not in it (None)."""
+        out = {}
+        for f in dataclasses.fields(cls):
+            if f.name not in d or f.name in ("covariance", "parameter_names"):
+                continue
+            v = d[f.name]
+            if f.name == "M":
+                v = None if v in ("all", None) else float(v)
+            elif f.type in ("bool", bool):
+                v = v if isinstance(v, bool) else str(v).strip().lower() in ("true", "1")
+            elif f.type in ("int", int):
+                v = int(float(v)) if str(v).strip() else 0
+            elif f.type in ("float", float):
+                v = float(v) if str(v).strip() else math.nan
+            else:
+                v = "" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
+            out[f.name] = v
+        return cls(**out)
 
 
 def _names(form: str, fit_beta: bool) -> tuple:

@@ -12,7 +12,7 @@ import xarray as xr
 
 from warpvdw import units as U
 from warpvdw.analysis import figures as F
-from warpvdw.analysis.critical import critical_point_fits
+from warpvdw.analysis.critical import CriticalPointFit, critical_point_fits
 from warpvdw.analysis.tables import (
     PROVENANCE_ATTRS,
     _coexistence_lazy,
@@ -163,12 +163,64 @@ def _reduce(ds: xr.Dataset, tail_fraction: float, T_min, fit_beta: bool) -> _Pro
     fits = critical_point_fits(table, T_min=T_min)
     if fit_beta:
         fits += critical_point_fits(table, T_min=T_min, fit_beta=True)
+    return _Products(table, hist, itab, therm, fits, _main_fit(fits))
+
+
+def _main_fit(fits: list):
+    """The fit the phase diagram draws or whose refusal it writes: the pooled one (beta
+    fixed), or when that is refused the first per-M fit that succeeded."""
     pooled = [f for f in fits if f.M is None and not f.beta_free]
     main_fit = pooled[0] if pooled else (fits[0] if fits else None)
     if main_fit is not None and not main_fit.success:
         ok = [f for f in fits if f.success and not f.beta_free]
         main_fit = ok[0] if ok else main_fit
-    return _Products(table, hist, itab, therm, fits, main_fit)
+    return main_fit
+
+
+#: Variables of the coexistence table that are one number for the whole sweep (a CSV row
+#: repeats them).
+_SCALARS = ("density_floor",)
+
+
+def read_tables(report_dir) -> _Products:
+    """The products of `analyze` read back from the CSV tables it wrote in ``report_dir``:
+    ``coexistence.csv``, ``critical_point.csv`` and, where present, ``interface.csv`` with
+    ``interface_fit.csv``. Their numbers are those `analyze` computed (the units are not in
+    a CSV); the histograms and the thermal summary are None (no CSV holds the histograms:
+    they are in derived.nc)."""
+    import pandas as pd
+
+    def grid(name):
+        df = pd.read_csv(os.path.join(report_dir, name))
+        return xr.Dataset.from_dataframe(df.set_index(["temperature", "M"]))
+
+    table = grid("coexistence.csv")
+    for name in _SCALARS:
+        if name in table and np.unique(table[name].values).size == 1:
+            table[name] = table[name].values.flat[0]
+    fits_csv = pd.read_csv(os.path.join(report_dir, "critical_point.csv"), dtype=str,
+                           keep_default_na=False)
+    fits = [CriticalPointFit.from_dict(row) for row in fits_csv.to_dict("records")]
+    itab = None
+    if os.path.exists(os.path.join(report_dir, "interface.csv")):
+        itab = grid("interface.csv")
+        fit_df = pd.read_csv(os.path.join(report_dir, "interface_fit.csv")).set_index("temperature")
+        pooled = [k for k in fit_df if k.startswith("width_exponent_pooled") or
+                  k == "width_exponent_theory"]
+        itab.attrs = {k: float(fit_df[k].iloc[0]) for k in pooled}
+        itab = itab.merge(xr.Dataset.from_dataframe(fit_df.drop(columns=pooled)))
+    return _Products(table, None, itab, None, fits, _main_fit(fits))
+
+
+def redraw_figures(report_dir) -> dict[str, str]:
+    """Draw the figures of a report again from its CSV tables (`read_tables`), without the
+    sweep: the phase diagram, and for a slab sweep the interface width and the surface
+    tension (the density histograms need derived.nc or the sweep: not redrawn). Returns
+    {name: path} of the figures written."""
+    report_dir = os.fspath(report_dir)
+    paths: dict[str, str] = {}
+    _write_figures(read_tables(report_dir), report_dir, paths)
+    return paths
 
 
 def _write_tables(p: _Products, out_dir: str, paths: dict) -> None:

@@ -311,13 +311,13 @@ def _field_axes(ax, field, box, vmin, vmax, cmap, title):
     box = np.asarray(box, dtype=float).reshape(-1)
     im = ax.imshow(field, origin="lower", extent=(0.0, box[0], 0.0, box[1]), vmin=vmin,
                    vmax=vmax, cmap=cmap, interpolation="nearest", aspect="equal")
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+    ax.set_xlabel(F.LABELS["x"], fontsize=F.FONT_SIZE)
+    ax.set_ylabel(F.LABELS["y"], fontsize=F.FONT_SIZE)
     if title:
-        ax.set_title(title, fontsize=10)
+        ax.set_title(title, fontsize=F.FONT_SIZE)
     cb = ax.figure.colorbar(im, ax=ax, fraction=0.046 * max(0.5, min(2.0, box[1] / box[0])),
                             pad=0.03)
-    cb.set_label(r"mass density $\rho$")
+    cb.set_label(F.LABELS["density"], fontsize=F.FONT_SIZE)
     return im
 
 
@@ -331,7 +331,7 @@ def _time_title(title, time, default="Smooth-particle mass density"):
 
 def density_image(field, box, path=None, vmin: float = 0.0, vmax: float | None = None,
                   title: str | None = None, *, time: float | None = None, cmap: str = "viridis",
-                  dpi: int = 150):
+                  dpi: int = F.DPI):
     """PNG of a density field (as the paper's figure 4, right); returns the Figure.
 
     ``field`` (ny, nx) from `render_density_field` (row 0 at y = 0), ``box`` its (d,) box;
@@ -346,24 +346,24 @@ def density_image(field, box, path=None, vmin: float = 0.0, vmax: float | None =
     fig = F.new_figure(figsize=(width, height), layout="constrained")
     ax = fig.add_subplot(111)
     _field_axes(ax, field, box, vmin, vmax, cmap, _time_title(title, time))
-    return F._save(fig, path, dpi=dpi)
+    return F.save(fig, path, dpi=dpi)
 
 
 def histogram_on_phase_diagram(hist, centres, temperature, path=None, *, density_floor=None,
                                height: float | None = None, ax=None, title: str | None = None,
                                T_range: tuple[float, float] | None = None,
                                show_spinodal: bool = True, label: str | None = None,
-                               dpi: int = 150):
+                               dpi: int = F.DPI):
     """Particle-density distribution drawn over the phase diagram (the paper's figures 4 left
     and 1 right); returns the Figure.
 
-    x: mass density over [0, 1/b]; y: temperature. The exact van der Waals binodal (blue,
-    through the critical point, star) and spinodal (dashed) from `warpvdw.eos`; each histogram
-    is a filled curve standing on its thermostat temperature (horizontal black line), its
-    height scaled so that the tallest peak of all is ``height`` temperature units (default: 0.9 x
-    the smallest spacing of the temperatures, or 0.3 T_c for one); blue dots mark the exact
-    coexistence densities at each T < T_c, and a dotted line the density floor m W(0, h) if
-    given.
+    x: mass density over [0, 1/b]; y: temperature (`warpvdw.analysis.figures.LABELS`). The
+    exact van der Waals binodal (black, through the critical point, star) and spinodal
+    (dashed) from `warpvdw.eos`; each histogram is a filled curve standing on its thermostat
+    temperature (horizontal grey line), its height scaled so that the tallest peak of all is
+    ``height`` temperature units (default: 0.9 x the smallest spacing of the temperatures, or
+    0.3 T_c for one); black dots mark the exact coexistence densities at each T < T_c, and a
+    dotted line the density floor m W(0, h) if given.
 
     Args:
         hist: (B,) or (nT, B) normalised histograms (probability density in rho).
@@ -398,18 +398,14 @@ def histogram_on_phase_diagram(hist, centres, temperature, path=None, *, density
         lo = max(0.0, float(np.nanmin(Ts)) - 0.12 * Tc) if np.isfinite(Ts).any() else 0.5 * Tc
         hi = max(1.08 * Tc, float(np.nanmax(Ts)) + height * 1.08) if np.isfinite(Ts).any() else 1.1 * Tc
         T_range = (lo, hi)
-    (bx, by), (sx, sy) = F._exact_curves(max(T_range[0], 1e-3))
-    ax.plot(bx, by, "-", color="tab:blue", lw=1.5, label="exact binodal")
-    if show_spinodal and sx.size:
-        ax.plot(sx, sy, "--", color="tab:blue", lw=0.9, alpha=0.8, label="exact spinodal")
-    ax.plot([rhoc], [Tc], "*", color="tab:blue", ms=10, label="critical point")
+    F.exact_lines(ax, max(T_range[0], 1e-3), show_spinodal=show_spinodal)
 
-    colours = ["tab:orange"] if Ts.size == 1 else F._colors(Ts.size)
+    colours = [F.OKABE_ITO[0]] if Ts.size == 1 else F.ordered_colours(Ts.size)
     for k, T in enumerate(Ts):
         if not np.isfinite(T):
             continue
         y = hist[k]
-        ax.axhline(T, color="k", lw=1.1, zorder=4,
+        ax.axhline(T, color="0.5", lw=1.1, zorder=4,
                    label=(f"thermostat T = {T:.4g}" if Ts.size == 1 else
                           ("thermostat T" if k == 0 else None)))
         ok = np.isfinite(y)
@@ -421,8 +417,8 @@ def histogram_on_phase_diagram(hist, centres, temperature, path=None, *, density
         if 0 < T < Tc:
             try:
                 c = coexistence(float(T))
-                ax.plot([c.rho_gas, c.rho_liquid], [T, T], "o", color="tab:blue", ms=4,
-                        label="exact coexistence" if k == 0 else None)
+                ax.plot([c.rho_gas, c.rho_liquid], [T, T], "o", color="k", ms=4, zorder=5,
+                        label="exact coexistence densities" if k == 0 else None)
             except (ValueError, RuntimeError):
                 pass
     if density_floor is not None and np.isfinite(density_floor):
@@ -430,14 +426,14 @@ def histogram_on_phase_diagram(hist, centres, temperature, path=None, *, density
                    label=r"density floor $m W(0,h)$")
     ax.set_xlim(0.0, 1.0 / b)
     ax.set_ylim(*T_range)
-    ax.set_xlabel(r"mass density $\rho$")
-    ax.set_ylabel(r"temperature $k_B T/\epsilon$")
+    ax.set_xlabel(F.LABELS["density"], fontsize=F.FONT_SIZE)
+    ax.set_ylabel(F.LABELS["temperature"], fontsize=F.FONT_SIZE)
     ax.set_title(title if title is not None else "Particle densities on the phase diagram",
-                 fontsize=10)
-    F._legend(ax, fontsize=7, loc="best", framealpha=0.85)
+                 fontsize=F.FONT_SIZE)
+    F._legend(ax, loc="best", framealpha=0.85)
     if own:
         fig.tight_layout()
-    return F._save(fig, path, dpi=dpi)
+    return F.save(fig, path, dpi=dpi)
 
 
 def combined_frame(field, box, hist, centres, temperature, path=None, *, time=None,
@@ -458,7 +454,7 @@ def combined_frame(field, box, hist, centres, temperature, path=None, *, time=No
                                ax=left, title=sub, T_range=T_range, height=height)
     vmax = 1.0 / _default_b() if vmax is None else vmax
     _field_axes(right, field, box, 0.0, vmax, cmap, _time_title(None, time))
-    return F._save(fig, path, dpi=dpi)
+    return F.save(fig, path, dpi=dpi)
 
 
 # ----------------------------------------------------------------------------------------
