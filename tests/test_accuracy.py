@@ -7,12 +7,16 @@ import csv
 import io
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_readable_figure
 
 from warpvdw.studies import accuracy
 from warpvdw.studies.accuracy import Setting, StudyConfig, observed_orders, pareto_front
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 # ----------------------------------------------------------------------------- Pareto front
@@ -306,3 +310,32 @@ def test_slab_rows_against_the_binodal_and_the_floor(study):
     w1 = by[("interface_width_error", 1.0)]
     assert w1["error"] >= 0 and w1["reference"] == pytest.approx(
         by[("interface_width_error", 0.5)]["value"])
+
+
+# ----------------------------------------------------------------------------- the figure
+def test_pareto_figure_of_the_committed_rows_is_labelled_and_its_fill_is_the_resolution():
+    """The H100 rows of docs/accuracy.md drawn again: every axis labelled, readable, and a
+    point is filled exactly when it was run at the paper's resolution m = 1, H/h = 2."""
+    from matplotlib.colors import to_rgba
+
+    path = REPO / "benchmarks" / "results" / "accuracy-h100-2026-12-13.csv"
+    with open(path, newline="") as f:
+        raw = list(csv.DictReader(f))
+    rows = accuracy.read_csv(path)
+    assert len(rows) == len(raw)
+    assert rows[0]["wall_per_replica_per_time"] == float(raw[0]["wall_per_replica_per_time"])
+    assert {r["pareto"] for r in rows} == {True, False}
+    fig = accuracy.plot_pareto(rows)
+    assert_readable_figure(fig)
+    base = {(float(r["wall_per_replica_per_time"]), float(r["error"])): r["mass"] == "1"
+            and r["H_over_h"] == "2" for r in raw if r["error"]}
+    seen = 0
+    for ax in fig.axes:
+        for c in ax.containers:
+            line = c.lines[0]
+            x, y = (float(v[0]) for v in line.get_data())
+            filled = to_rgba(line.get_markerfacecolor()) == to_rgba(line.get_color())
+            assert filled == base[(x, y)], (ax.get_title(), x, y)
+            seen += 1
+    assert seen == sum(1 for r in rows if np.isfinite(r["error"]) and r["error"] > 0)
+    assert {True, False} <= set(base.values())

@@ -81,3 +81,25 @@ def test_rejudged_keeps_unstable_replicas_and_retakes_the_rest(cost_study, slab_
     shorter = cost_study.rejudged(ds, floor, h, stop=ds.sizes["time"] // 2)
     assert shorter.status.transpose("temperature", "M", "replica").values[0, 0, 0] == "unstable"
     assert np.asarray(shorter.rho_liquid).shape == np.asarray(ds.rho_liquid).shape
+
+
+def test_the_committed_cost_figure_redrawn_is_labelled_and_open_means_half(cost_study):
+    """cost.png from the committed cost.csv: labelled, readable; the open markers are the
+    half-length rows with a finite error, the filled ones the full rows."""
+    import pandas as pd
+    from conftest import assert_readable_figure
+
+    df = pd.read_csv(REPO / "docs" / "results" / "phase_diagram" / "cost" / "cost.csv")
+    fig = cost_study.plot(df)
+    axes = assert_readable_figure(fig)
+    assert len(axes) == 2
+    for ax, phase in zip(axes, ("liquid", "gas")):
+        finite = df[np.isfinite(df[f"rho_{phase}_rel_error"])]
+        opened = sum(len(line.get_xdata()) for line in ax.lines
+                     if line.get_markerfacecolor() == "none")
+        filled = sum(len(line.get_xdata()) for line in ax.lines
+                     if line.get_markerfacecolor() != "none")
+        assert opened == int((finite["length"] == "half").sum())
+        assert filled == int((finite["length"] == "full").sum())
+    texts = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert texts[:len(set(df.run))] == list(dict.fromkeys(df.run))

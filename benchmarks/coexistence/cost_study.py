@@ -32,8 +32,8 @@ try:  # allow running from a checkout without installing the package
 except ImportError:  # pragma: no cover
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from warpvdw.scenes.coexistence import judge_samples  # noqa: E402
 from warpvdw.analysis.tables import coexistence_table  # noqa: E402
+from warpvdw.scenes.coexistence import judge_samples  # noqa: E402
 from warpvdw.sweep.open import open_sweep  # noqa: E402
 
 
@@ -99,8 +99,6 @@ def study_rows(run_dir: Path, wall_s: float) -> list[dict]:
 
 def write(rows: list[dict], out: Path) -> None:
     import pandas as pd
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
 
     out.mkdir(parents=True, exist_ok=True)
     df = pd.DataFrame(rows)
@@ -116,26 +114,44 @@ def write(rows: list[dict], out: Path) -> None:
                      f"{pct('rho_liquid_rel_error')} | {r['n_vapour_ok']}/{r['replicas']} | "
                      f"{pct('rho_gas_rel_error')} |")
     (out / "cost.md").write_text("\n".join(lines) + "\n")
-    fig = Figure(figsize=(10, 4))
-    FigureCanvasAgg(fig)
+    plot(df, out / "cost.png")
+
+
+def plot(df, path=None):
+    """``cost.png``: |relative error| against the exact binodal (%) against GPU seconds per
+    state point, log-log, one panel per phase; one colour per run (Okabe-Ito), filled
+    circles the full run, open squares the same run stopped at half its production. ``df``:
+    the rows of ``cost.csv`` (a pandas DataFrame). Returns the Figure."""
+    from matplotlib.lines import Line2D
+
+    from warpvdw.analysis import figures as F
+
+    fig = F.new_figure(figsize=(12, 4.8))
+    runs = list(dict.fromkeys(df["run"]))
+    colour = {run: F.OKABE_ITO[k % len(F.OKABE_ITO)] for k, run in enumerate(runs)}
+    style = {"full": dict(marker="o"), "half": dict(marker="s", mfc="none")}
     for k, phase in enumerate(("liquid", "gas")):
         ax = fig.add_subplot(1, 2, k + 1)
-        for (run, length), g in df.groupby(["run", "length"]):
+        for (run, length), g in df.groupby(["run", "length"], sort=False):
             err = np.abs(g[f"rho_{phase}_rel_error"].to_numpy(float))
             ok = np.isfinite(err)
             if ok.any():
-                ax.plot(g["seconds_per_state_point"].to_numpy()[ok], 100 * err[ok],
-                        "o" if length == "full" else "s", mfc="none" if length == "half" else None,
-                        label=f"{run}, {length} run")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("GPU seconds per (T, M) state point")
-        ax.set_ylabel(f"|{phase} density error| vs exact binodal (%)")
-        ax.set_title("liquid" if phase == "liquid" else "vapour (where resolved)")
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(out / "cost.png", dpi=130)
+                ax.plot(g["seconds_per_state_point"].to_numpy(float)[ok], 100 * err[ok], ls="",
+                        color=colour[run], ms=6, **style[length])
+        F.log_axes(ax)
+        name = "liquid" if phase == "liquid" else "vapour"
+        ax.set_xlabel("GPU wall time per (T, M) state point (s)", fontsize=F.FONT_SIZE)
+        ax.set_ylabel(f"|{name} density - exact binodal| / exact binodal (%)",
+                      fontsize=F.FONT_SIZE)
+        ax.set_title(name if phase == "liquid" else "vapour (where resolved)",
+                     fontsize=F.FONT_SIZE)
+    handles = [Line2D([], [], color=colour[run], marker="o", ls="", label=run) for run in runs]
+    handles += [Line2D([], [], color="0.4", marker="o", ls="", label="filled: the full run"),
+                Line2D([], [], color="0.4", marker="s", mfc="none", ls="",
+                       label="open: stopped at half its production, re-judged")]
+    fig.legend(handles=handles, loc="outside right upper", fontsize=F.SMALL_FONT_SIZE)
+    fig.set_layout_engine("constrained")
+    return F.save(fig, path)
 
 
 def main(argv=None) -> int:

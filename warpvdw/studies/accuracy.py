@@ -60,6 +60,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from warpvdw import __version__
+from warpvdw.analysis import figures as F
 from warpvdw.analysis.report import format_estimate
 from warpvdw.engine.batch import Batch
 from warpvdw.engine.device import device_description, resolve_device
@@ -523,6 +524,24 @@ def write_csv(rows: list[dict], path) -> None:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
 
 
+#: The text columns of the CSV; ``pareto`` is a bool, every other column a number.
+_TEXT_COLUMNS = ("problem", "metric", "label", "integrator", "precision", "note")
+
+
+def read_csv(path) -> list[dict]:
+    """The rows `write_csv` wrote (numbers to 6 digits; empty: NaN), e.g. to draw
+    `plot_pareto` again from a committed CSV without rerunning the study."""
+    def value(k, v):
+        if k in _TEXT_COLUMNS:
+            return v
+        if k == "pareto":
+            return v == "True"
+        return float(v) if v.strip() else math.nan
+
+    with open(path, newline="") as f:
+        return [{k: value(k, v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
 def _fmt(x, sem=None, digits=3) -> str:
     return format_estimate(x, sem, digits, missing="—")
 
@@ -629,81 +648,84 @@ def markdown_report(result: dict) -> str:
     return "\n".join(parts)
 
 
-def _log_axes(ax) -> None:
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    for axis in (ax.xaxis, ax.yaxis):
-        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
-        axis.set_minor_formatter(NullFormatter())
-    ax.grid(True, which="both", alpha=0.3)
+#: The integrators' colours in the Pareto figure (`warpvdw.analysis.figures.OKABE_ITO`).
+INTEGRATOR_COLOURS = {"verlet": F.OKABE_ITO[0], "rk4": F.OKABE_ITO[1]}
+#: The precisions' marker shapes in the Pareto figure.
+PRECISION_MARKERS = {"float32": "o", "float64": "s"}
 
 
-def plot_pareto(rows: list[dict], path) -> None:
-    """Error against cost (log-log) for each metric, Pareto front highlighted."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def _base_resolution(r: dict) -> bool:
+    """Whether a row is at the paper's resolution, m = 1 and H/h = 2 (a filled marker)."""
+    return r["mass"] == 1.0 and r["H_over_h"] == 2.0
 
-    fig = Figure(figsize=(12, 9.5))
-    FigureCanvasAgg(fig)
+
+def plot_pareto(rows: list[dict], path=None):
+    """Error against cost (log-log), one panel per metric (`METRICS`), the Pareto front
+    highlighted; returns the Figure and saves it at ``path`` if given.
+
+    x: wall seconds of the batch's steps per replica per unit of simulated (reduced) time;
+    y: the metric's relative error (dimensionless). Colour: integrator; shape: precision;
+    filled: m = 1 and H/h = 2 (the paper's resolution), open: a finer mass or a longer H;
+    grey x: not ranked (the legend says why); ringed and joined: the Pareto front."""
+    from matplotlib.lines import Line2D
+
+    fig = F.new_figure(figsize=(12, 9.5))
     axes = fig.subplots(2, 2).ravel()
-    colours = {"verlet": "tab:blue", "rk4": "tab:red"}
-    markers = {"float32": "o", "float64": "s"}
     for ax, (metric, (_, title, what)) in zip(axes, METRICS.items()):
         sel = [r for r in rows if r["metric"] == metric and np.isfinite(r["error"]) and r["error"] > 0
                and np.isfinite(r["wall_per_replica_per_time"])]
-        ax.set_title(title, fontsize=11)
-        ax.set_xlabel("wall seconds per replica per simulated time unit")
-        ax.set_ylabel("relative error")
+        ax.set_title(title, fontsize=F.FONT_SIZE)
+        ax.set_xlabel("wall time per replica per unit of simulated time (s)", fontsize=F.FONT_SIZE)
+        ax.set_ylabel(f"{title.replace(' error', '')} relative error", fontsize=F.FONT_SIZE)
         unranked = [r for r in rows if r["metric"] == metric and not np.isfinite(r["error"])
                     and np.isfinite(r.get("unranked_error", math.nan)) and r["unranked_error"] > 0]
         for r in unranked:
-            ax.plot(r["wall_per_replica_per_time"], r["unranked_error"], "x", color="0.55", ms=7,
-                    zorder=2)
-        if unranked:
-            ax.text(0.02, 0.02, "x: not ranked (vapour not resolved: floor m W(0,h) > rho_g; "
-                    "or replicas unstable)", transform=ax.transAxes, fontsize=7, color="0.35")
+            ax.plot(r["wall_per_replica_per_time"], r["unranked_error"], "x", color=F.NOT_A_RESULT,
+                    ms=7, zorder=2)
         if not sel:
             if not unranked:
                 ax.text(0.5, 0.5, "no ranked points\n(see accuracy.md)", ha="center",
-                        va="center", transform=ax.transAxes)
+                        va="center", transform=ax.transAxes, fontsize=F.FONT_SIZE)
             else:
-                _log_axes(ax)
+                F.log_axes(ax)
             continue
         for r in sel:
-            filled = r["mass"] == 1.0 and r["H_over_h"] == 2.0
-            c = colours.get(r["integrator"], "k")
+            c = INTEGRATOR_COLOURS.get(r["integrator"], "k")
             ax.errorbar(r["wall_per_replica_per_time"], r["error"],
                         yerr=(r["error_sem"] if np.isfinite(r["error_sem"]) and r["error_sem"] < r["error"]
                               else None),
-                        fmt=markers.get(r["precision"], "o"), color=c, mfc=c if filled else "white",
-                        ms=6, capsize=2, lw=0.8, zorder=3)
+                        fmt=PRECISION_MARKERS.get(r["precision"], "o"), color=c,
+                        mfc=c if _base_resolution(r) else "white", ms=6, capsize=2, lw=0.8, zorder=3)
         front = sorted((r for r in sel if r.get("pareto")), key=lambda r: r["wall_per_replica_per_time"])
         if front:
             xs = [r["wall_per_replica_per_time"] for r in front]
             ys = [r["error"] for r in front]
             ax.step(xs, ys, where="post", color="k", lw=1.2, alpha=0.7, zorder=2)
-            ax.scatter(xs, ys, s=150, facecolors="none", edgecolors="gold", linewidths=2, zorder=4)
+            ax.scatter(xs, ys, s=150, facecolors="none", edgecolors=F.OKABE_ITO[4], linewidths=2,
+                       zorder=4)
             for k, r in enumerate(front):
                 short = (f"{r['integrator']} {r['dt']:g} {r['precision'].replace('float', 'f')}"
                          + ("" if r["mass"] == 1.0 else f" m={r['mass']:g}")
                          + ("" if r["H_over_h"] == 2.0 else f" H/h={r['H_over_h']:g}"))
-                ax.annotate(short, (r["wall_per_replica_per_time"], r["error"]), fontsize=7,
-                            xytext=(5, 5 if k % 2 == 0 else -11), textcoords="offset points")
-        _log_axes(ax)
-    from matplotlib.lines import Line2D
-
-    handles = [Line2D([], [], color=c, marker="o", ls="", label=k) for k, c in colours.items()]
-    handles += [Line2D([], [], color="gray", marker=m, ls="", label=k) for k, m in markers.items()]
-    handles += [Line2D([], [], color="gray", marker="o", mfc="white", ls="",
-                       label="m != 1 or H/h != 2 (open)"),
-                Line2D([], [], color="gold", marker="o", mfc="none", ls="", ms=11, mew=2,
-                       label="Pareto front")]
-    fig.legend(handles=handles, loc="lower center", ncol=6, fontsize=9)
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
-    fig.savefig(path, dpi=110)
+                ax.annotate(short, (r["wall_per_replica_per_time"], r["error"]),
+                            fontsize=F.SMALL_FONT_SIZE, xytext=(5, 5 if k % 2 == 0 else -12),
+                            textcoords="offset points")
+        F.log_axes(ax)
+    handles = [Line2D([], [], color=c, marker="o", ls="", label=k)
+               for k, c in INTEGRATOR_COLOURS.items()]
+    handles += [Line2D([], [], color="0.4", marker=m, ls="", label=k)
+                for k, m in PRECISION_MARKERS.items()]
+    handles += [Line2D([], [], color="0.4", marker="o", ls="", label="filled: m = 1, H/h = 2"),
+                Line2D([], [], color="0.4", marker="o", mfc="white", ls="",
+                       label="open: m ≠ 1 or H/h ≠ 2"),
+                Line2D([], [], color=F.OKABE_ITO[4], marker="o", mfc="none", ls="", ms=11, mew=2,
+                       label="Pareto front"),
+                Line2D([], [], color=F.NOT_A_RESULT, marker="x", ls="",
+                       label="not ranked: vapour not resolved (floor m W(0, h) > rho_g) "
+                             "or replicas unstable")]
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=F.SMALL_FONT_SIZE + 1)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    return F.save(fig, path)
 
 
 def print_table(rows: list[dict], file=None) -> None:
