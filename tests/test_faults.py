@@ -11,14 +11,14 @@ from pathlib import Path
 
 import pytest
 import xarray as xr
+from conftest import TINY_SWEEP, die_after_checkpoint
 
 import warpvdw.io
 import warpvdw.schema
 import warpvdw.sweep.run
 from warpvdw import sweep as sw
-from warpvdw.sweep.directory import _locked
 from warpvdw.cli import main
-from conftest import TINY_SWEEP, die_after_checkpoint
+from warpvdw.sweep.directory import _locked
 
 REPO = Path(__file__).resolve().parents[1]
 QUICK = (REPO / "sweeps" / "quick.yaml").read_text()
