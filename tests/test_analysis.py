@@ -659,3 +659,13 @@ def test_figures_redrawn_from_the_csv_tables_are_the_same(tmp_path):
         assert a.shape == b.shape and (a == b).all(), key
     products = read_tables(again)
     assert products.hist is None and float(products.table.density_floor) == 0.05
+
+
+def test_width_legend_keys_only_the_lines_drawn():
+    """One M: no power law and no sqrt(M) line can be fitted, so none is in the legend."""
+    ds, _ = make_sweep(Ms=(1.0,))
+    texts = legend_texts(F.interface_width(A.interface_table(ds)).axes[0].get_legend())
+    assert all(s.startswith("T = ") for s in texts) and len(texts) == ds.sizes["temperature"]
+    ds, _ = make_sweep()
+    texts = legend_texts(F.interface_width(A.interface_table(ds)).axes[0].get_legend())
+    assert sum(not s.startswith("T = ") for s in texts) == 2

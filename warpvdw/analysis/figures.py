@@ -398,8 +398,9 @@ def interface_width(itable: xr.Dataset, *, path=None, ax=None, title: str | None
 
     Filled markers: replica means with standard errors, one colour per temperature;
     dashed: the fitted power law w = c M^p; dotted: the square-gradient theory
-    w = c sqrt(M) (amplitude least-squares fitted at each temperature).  The legend lists
-    the temperatures top to bottom as their points lie, then the line keys.  ``itable`` is
+    w = c sqrt(M) (amplitude least-squares fitted at each temperature; both need two M).
+    The legend lists the temperatures top to bottom as their points lie, then the keys of
+    the lines drawn.  ``itable`` is
     :func:`warpvdw.analysis.interface_table`.
     """
     fig = ax.figure if ax is not None else new_figure(figsize=(8.5, 5.0))
@@ -409,7 +410,7 @@ def interface_width(itable: xr.Dataset, *, path=None, ax=None, title: str | None
     cols = ordered_colours(len(Ts))
     pos = Mv[np.isfinite(Mv) & (Mv > 0)]
     mgrid = np.geomspace(pos.min(), pos.max(), 50) if pos.size else np.array([])
-    series = []
+    series, lines = [], set()
     for i, T in enumerate(Ts):
         w = np.asarray(itable["interface_width"].isel(temperature=i).values, float)
         we = np.asarray(itable["interface_width_se"].isel(temperature=i).values, float)
@@ -424,9 +425,11 @@ def interface_width(itable: xr.Dataset, *, path=None, ax=None, title: str | None
                 lab += f": p = {p:.3f}" + (f" ± {pe:.2g}" if np.isfinite(pe) else "")
                 c = float(itable["width_amplitude"].isel(temperature=i))
                 ax.plot(mgrid, c * mgrid ** p, "--", color=cols[i], lw=1.0)
+                lines.add("fit")
             cs = float(itable["width_amplitude_sqrt"].isel(temperature=i))
             if np.isfinite(cs):
                 ax.plot(mgrid, cs * np.sqrt(mgrid), ":", color=cols[i], lw=1.2)
+                lines.add("theory")
         mk = _MARKERS[i % len(_MARKERS)]
         h = ax.errorbar(Mv[m], w[m], yerr=np.where(np.isfinite(we[m]), we[m], 0.0), fmt=mk,
                         color=cols[i], mfc=cols[i], capsize=2, label=lab)
@@ -434,8 +437,11 @@ def interface_width(itable: xr.Dataset, *, path=None, ax=None, title: str | None
     if series:
         log_axes(ax)
     entries = _top_to_bottom(series)
-    entries += [_key(r"square-gradient theory $w \propto \sqrt{M}$ (dotted)", color="k", ls=":"),
-                _key(r"fit $w = c M^p$ (dashed)", color="k", ls="--")]
+    if "theory" in lines:
+        entries.append(_key(r"square-gradient theory $w \propto \sqrt{M}$ (dotted)", color="k",
+                            ls=":"))
+    if "fit" in lines:
+        entries.append(_key(r"fit $w = c M^p$ (dashed)", color="k", ls="--"))
     pp = itable.attrs.get("width_exponent_pooled")
     ttl = title or "Interface width against the gradient coefficient"
     if pp is not None and np.isfinite(pp):
