@@ -115,8 +115,6 @@ def save(fig: Figure, path, dpi: int = DPI) -> Figure:
     return fig
 
 
-_save = save
-
 
 def ordered_colours(n: int) -> list:
     """``n`` colours of an ordered series (e.g. temperatures, low to high): viridis from
@@ -126,8 +124,6 @@ def ordered_colours(n: int) -> list:
     cm = colormaps["viridis"]
     return [cm(x) for x in (np.linspace(0.0, 0.8, n) if n > 1 else [0.35])]
 
-
-_colors = ordered_colours
 
 
 def log_axes(ax) -> None:
