@@ -365,7 +365,7 @@ def test_dask_local_cluster(reference, tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("temps,Ms,replicas,workers,expect_batches", [
-    ([0.6, 0.65, 0.7], [1.0], 2, 2, 6),          # sweeps/quick.yaml: 3 points a core
+    ([0.6, 0.65, 0.7], [1.0], 2, 2, 2),          # sweeps/quick.yaml: 3 T x 1 replica a core
     ([0.6, 0.7], [1.0], 3, 3, 6),                # 2 points a core: 3 replicas a T won't split
     ([0.6, 0.7, 0.8, 0.9], [0.0, 1.0], 4, 2, 2),  # one batch per compiled effect set
     ([0.6, 0.7, 0.8, 0.9], [1.0], 4, 4, 4),

@@ -21,6 +21,10 @@ from warpvdw.sweep.resources import (
 
 #: Default replicas per batch on Warp's (single-threaded) CPU device.
 CPU_BATCH_REPLICAS = 64
+#: A CPU batch's cost that does not grow with its replicas (a launch's overhead every kernel
+#: of every step, the start, the files), in replicas' worth: measured 3.8 s against 6.2 s a
+#: replica on sweeps/quick.yaml (one core, 2026-12-16; BENCHMARKS.md).
+BATCH_OVERHEAD_POINTS = 0.6
 
 
 #: Particles per batch aimed at on a GPU (enough to fill an H100-class device).
@@ -116,20 +120,24 @@ def default_batch_size(params, device: str, free_memory: int | None = None) -> i
 
 def cpu_batch_size(cfg: SweepConfig, n_workers: int) -> int:
     """The batch size (<= `CPU_BATCH_REPLICAS`) whose tiling finishes soonest on ``n_workers``
-    single-threaded CPU worker processes: it minimises the rounds x the largest batch,
-    ceil(n_batches / n_workers) x max replicas a batch (a batch's cost grows with its replicas),
-    and among equals takes the fewest batches (each costs a start-up)."""
+    single-threaded CPU worker processes: it minimises the rounds x the time of the largest
+    batch, ceil(n_batches / n_workers) x (its points + `BATCH_OVERHEAD_POINTS`), and among
+    equals takes the fewest batches."""
     best = None
     for size in range(1, CPU_BATCH_REPLICAS + 1):
         sizes = [s.n_points for s in plan_batches(cfg, size)]
-        key = (math.ceil(len(sizes) / n_workers) * max(sizes), len(sizes))
+        key = (math.ceil(len(sizes) / n_workers) * (max(sizes) + BATCH_OVERHEAD_POINTS),
+               len(sizes))
         if best is None or key < best[0]:
             best = (key, size)
     return best[1]
 
 
 def _block_shape(nT: int, nM: int, nR: int, size: int) -> tuple[int, int, int]:
-    """Block (bT, bM, bR) with bT bM bR <= size, chunks balanced along each axis."""
+    """Block (bT, bM, bR) with bT bM bR <= size, chunks balanced along each axis. With more
+    replicas than ``size``, blocks of replicas at one (T, M); else, of the replica chunkings,
+    one that tiles every axis evenly, then the one whose block holds the most points (a batch
+    nearest ``size``), then the most replicas together."""
 
     def balanced(n, b):
         b = max(1, min(n, b))
@@ -137,10 +145,16 @@ def _block_shape(nT: int, nM: int, nR: int, size: int) -> tuple[int, int, int]:
 
     if nR >= size:
         return 1, 1, balanced(nR, size)
-    per = size // nR  # (T, M) points per batch
-    bM = balanced(nM, per)
-    bT = balanced(nT, per // bM)
-    return bT, bM, nR
+    best = None
+    for bR in sorted({balanced(nR, k) for k in range(1, nR + 1)}):
+        per = size // bR  # (T, M) points per batch
+        bM = balanced(nM, per)
+        bT = balanced(nT, per // bM)
+        even = nT % bT == 0 and nM % bM == 0 and nR % bR == 0
+        key = (even, bT * bM * bR, bR)
+        if best is None or key > best[0]:
+            best = (key, (bT, bM, bR))
+    return best[1]
 
 
 def effect_groups(cfg: SweepConfig) -> list[tuple[str, tuple[float, ...]]]:
