@@ -4,6 +4,7 @@
     warpvdw scene NAME [--set key=value ...] [--replicas R] [--out DIR] [--render] [--device D]
     warpvdw validate SWEEP.yaml
     warpvdw run SWEEP.yaml --out DIR [--device D] [--scheduler ADDRESS | --workers N]
+                                    (a cluster: {kind: slurm} section: on SLURM jobs)
     warpvdw status DIR
     warpvdw analyze DIR --out REPORT_DIR
     warpvdw consolidate DIR --out FILE.nc   (every batch of a sweep in one netCDF file)
@@ -21,8 +22,11 @@ from pathlib import Path
 
 
 def _parse_set(pairs: list[str]) -> dict:
-    """``key=value`` pairs; values parsed as YAML scalars (numbers, booleans, lists)."""
+    """``key=value`` pairs; values parsed as the sweep file's YAML scalars (numbers, booleans,
+    lists; ``12:00:00`` a string)."""
     import yaml
+
+    from warpvdw.sweep.config import parse_value
 
     out = {}
     for item in pairs:
@@ -34,7 +38,7 @@ def _parse_set(pairs: list[str]) -> dict:
             raise ValueError(f"--set: {key} given twice ({out[key]!r}, then {value.strip()!r}); "
                              "give each key once")
         try:
-            out[key] = yaml.safe_load(value)
+            out[key] = parse_value(value)
         except yaml.YAMLError:
             raise ValueError(f"--set: {key}: cannot read {value!r} as a value") from None
     return out
@@ -284,7 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_scene)
 
     set_help = ("replace a key of the sweep file: a top-level key (steps=24000, replicas=2, "
-                "'temperatures=[0.8, 0.9]') or scene.<field> (scene.mass=0.5); repeatable. "
+                "'temperatures=[0.8, 0.9]'), scene.<field> (scene.mass=0.5) or cluster.<key> "
+                "(cluster.jobs=4, cluster.walltime=12:00:00); repeatable. "
                 "The scene fields are those of `warpvdw scene --set`")
     p = sub.add_parser("validate", help="check a sweep file, run nothing")
     p.add_argument("sweep")

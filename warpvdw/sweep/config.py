@@ -20,7 +20,8 @@ replicas, and how to run it (steps, time step, integrator, device, batching, clu
     batch_size: 64              # optional: most replicas per batch (default: fits the device)
     checkpoint_every: 10        # optional: checkpoint each batch every 10 samples (0: never)
     cluster:                    # optional: run on Dask
-      scheduler: tcp://host:8786    # or n_workers: 4 for a local cluster
+      scheduler: tcp://host:8786    # or n_workers: 4 for a local cluster, or
+                                    # kind: slurm, jobs: 2, gpus_per_job: 4, memory: 64GiB, ...
 
 Validation runs in two passes that both always run: pydantic checks the structure (unknown
 keys, types; extra keys are forbidden everywhere), then range and consistency checks run on
@@ -130,21 +131,114 @@ AXIS_ALLOWED = ("a number, a list of numbers, {start, stop, num} (linspace) or "
                 "{start, stop, step}")
 
 
+@dataclass(frozen=True)
+class Cluster:
+    """Resolved ``cluster:`` section; each field is the key of the same name (`ClusterSection`
+    says what it means), the defaults are those of a file that leaves the key out."""
+
+    kind: str = "dask"
+    scheduler: str | None = None
+    n_workers: int | None = None
+    threads_per_worker: int = 1
+    gpu_resource: str = "GPU"
+    retries: int = 2
+    queue: str | None = None
+    account: str | None = None
+    walltime: str | None = None
+    jobs: int = 1
+    gpus_per_job: int = 1
+    cores_per_job: int | None = None
+    memory: str | None = None
+    job_extra_directives: tuple[str, ...] = ()
+    local_directory: str | None = None
+    python: str | None = None
+
+
+#: ``cluster:`` keys of each kind (``gpu_resource`` and ``retries`` belong to both).
+CLUSTER_KIND_KEYS = {
+    "dask": ("scheduler", "n_workers", "threads_per_worker"),
+    "slurm": ("queue", "account", "walltime", "jobs", "gpus_per_job", "cores_per_job", "memory",
+              "job_extra_directives", "local_directory", "python"),
+}
+WALLTIME_FORMS = "a SLURM time limit: 'HH:MM:SS', 'D-HH:MM:SS', 'D-HH', 'MM:SS' or 'MM'"
+
+
+def walltime_seconds(text) -> int | None:
+    """Seconds of a SLURM time limit (``MM``, ``MM:SS``, ``HH:MM:SS``, ``D-HH``, ``D-HH:MM``,
+    ``D-HH:MM:SS``), or None when ``text`` is not one (or is zero)."""
+    if not isinstance(text, str):
+        return None
+    m = re.fullmatch(r"(?:(\d+)-)?(\d+)(?::(\d+))?(?::(\d+))?", text.strip())
+    if m is None:
+        return None
+    days, a, b, c = m.groups()
+    if days is not None:                      # D-HH[:MM[:SS]]
+        h, mi, s = int(a), int(b or 0), int(c or 0)
+        if h > 23:
+            return None
+    elif c is not None:                       # HH:MM:SS
+        h, mi, s = int(a), int(b), int(c)
+    elif b is not None:                       # MM:SS
+        h, mi, s = 0, int(a), int(b)
+    else:                                     # MM
+        h, mi, s = 0, int(a), 0
+    if (mi > 59 and (days is not None or c is not None)) or s > 59:
+        return None
+    total = ((int(days or 0) * 24 + h) * 60 + mi) * 60 + s
+    return total or None
+
+
 class ClusterSection(_Strict):
     """``cluster:``: run one Dask task per batch.
 
     Attributes:
-        scheduler: address of an existing dask.distributed scheduler (``tcp://host:8786``).
-        n_workers: start a `distributed.LocalCluster` with this many worker processes instead.
-        threads_per_worker: threads of each local worker (Warp's CPU device uses one).
+        kind: ``dask`` (default): an existing scheduler or a local cluster; ``slurm``: SLURM
+            jobs through dask-jobqueue (extra ``warpvdw[slurm]``), started and stopped by the
+            run, one worker process per GPU (`warpvdw.sweep.slurm`).
+        scheduler: (dask) address of an existing dask.distributed scheduler (``tcp://host:8786``).
+        n_workers: (dask) start a `distributed.LocalCluster` with this many worker processes.
+        threads_per_worker: (dask) threads of each local worker (Warp's CPU device uses one).
         gpu_resource: name of the worker resource a CUDA batch asks one unit of; start remote
             workers with ``dask worker ADDRESS --resources GPU=1`` (one per GPU).
+        retries: times a batch is tried again after it raised or its worker was lost (a
+            retried batch resumes from its last checkpoint when ``checkpoint_every`` is set).
+            Lost workers count only on a scheduler the run starts (local or SLURM); an
+            existing one keeps its ``distributed.scheduler.allowed-failures``.
+        queue: (slurm) partition (``#SBATCH -p``).
+        account: (slurm) account to charge (``#SBATCH -A``).
+        walltime: (slurm) time limit of each job, e.g. ``04:00:00`` or ``1-12:00:00``. Workers
+            retire shortly before it and an ended job is replaced by a new one.
+        jobs: (slurm) number of SLURM jobs kept running while the sweep runs.
+        gpus_per_job: (slurm) GPUs of each job (``--gres=gpu:N``); one worker process each.
+        cores_per_job: (slurm) CPU cores booked per job (default: one per GPU).
+        memory: (slurm, required) host memory of one job, e.g. ``64GiB`` (shared by its
+            workers: each is restarted by its nanny beyond memory / gpus_per_job).
+        job_extra_directives: (slurm) more ``#SBATCH`` options, e.g. ``[--constraint=a100]``;
+            one that asks for GPUs (``--gres``, ``--gpus...``, ``-G``) replaces
+            ``--gres=gpu:N``.
+        local_directory: (slurm) the workers' scratch folder on the nodes (``$TMPDIR``).
+        python: (slurm) Python on the nodes (default: the one running ``warpvdw run``).
+
+    What a slurm section leaves out (interface, log directory, job_script_prologue, ...) comes
+    from dask-jobqueue's own configuration (``~/.config/dask/jobqueue.yaml``, ``jobqueue.slurm``).
     """
 
+    kind: Literal["dask", "slurm"] = Cluster.kind  # type: ignore[assignment]
     scheduler: Optional[str] = None
     n_workers: Optional[int] = None
-    threads_per_worker: int = 1
-    gpu_resource: str = "GPU"
+    threads_per_worker: int = Cluster.threads_per_worker
+    gpu_resource: str = Cluster.gpu_resource
+    retries: int = Cluster.retries
+    queue: Optional[str] = None
+    account: Optional[str] = None
+    walltime: Any = None            # checked in `_check_cluster` (YAML may read 12:00:00 oddly)
+    jobs: int = Cluster.jobs
+    gpus_per_job: int = Cluster.gpus_per_job
+    cores_per_job: Optional[int] = None
+    memory: Optional[str] = None
+    job_extra_directives: list[str] = []
+    local_directory: Optional[str] = None
+    python: Optional[str] = None
 
 
 def _scene_field_types() -> dict[str, tuple[Any, Any]]:
@@ -239,6 +333,23 @@ class _Loader(yaml.SafeLoader):
 
 
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_RE, list("-+0123456789."))
+# YAML 1.1 reads 12:00:00 as the base-60 integer 43200 (and 04:00:00 as a string); a SLURM
+# walltime is a string either way, so integers here are YAML 1.2's: no base 60.
+_INT_RE = re.compile(r"^(?:[-+]?0b[0-1_]+|[-+]?0[0-7_]+|[-+]?(?:0|[1-9][0-9_]*)|[-+]?0x[0-9a-fA-F_]+)$")
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, _INT_RE if tag == "tag:yaml.org,2002:int" else regexp) for tag, regexp in rs]
+    for first, rs in _Loader.yaml_implicit_resolvers.items()}
+
+
+def parse_value(text: str):
+    """One ``--set`` value read as the sweep file's YAML reads it (numbers like ``1e-3``,
+    lists, booleans; ``12:00:00`` a string). Raises yaml.YAMLError."""
+    loader = _Loader(text)
+    loader.duplicate_keys = []
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
 
 
 def _load_yaml(text: str, source: str) -> tuple[Any, list[str]]:
@@ -376,16 +487,6 @@ def _expand_axis(raw, loc: tuple, chk: _Checker, *, lower: float, strict: bool,
 # --------------------------------------------------------------------------- the config object
 
 @dataclass(frozen=True)
-class Cluster:
-    """Resolved ``cluster:`` section (see `ClusterSection`)."""
-
-    scheduler: str | None = None
-    n_workers: int | None = None
-    threads_per_worker: int = 1
-    gpu_resource: str = "GPU"
-
-
-@dataclass(frozen=True)
 class SweepConfig:
     """A validated sweep: the grid, the scene's parameters and how to run it.
 
@@ -462,6 +563,60 @@ def _merged_scene_values(given: dict) -> dict:
     return {**defaults, **{k: v for k, v in given.items() if v is not None}}
 
 
+def _check_cluster(cl: dict, device, chk: _Checker) -> None:
+    """Range and consistency checks of a ``cluster:`` mapping (types: `ClusterSection`)."""
+    loc = ("cluster",)
+    kind = cl.get("kind", Cluster.kind)
+    if not chk.valid(loc + ("kind",)):
+        return
+    other = "slurm" if kind == "dask" else "dask"
+    for key in CLUSTER_KIND_KEYS[other]:
+        if cl.get(key) is not None:
+            chk.add(loc + (key,), cl[key], f"only with cluster.kind: {other}"
+                    + (" (kind slurm starts its own scheduler, one worker per GPU)"
+                       if other == "dask" else ""))
+    chk.number(loc + ("retries",), cl.get("retries", Cluster.retries), ge=0, integer=True)
+    if kind == "dask":
+        if cl.get("scheduler") is not None and cl.get("n_workers") is not None:
+            chk.add(loc + ("n_workers",), cl["n_workers"],
+                    "either cluster.scheduler (an existing cluster) or cluster.n_workers (a local one)")
+        if cl.get("n_workers") is not None:
+            chk.number(loc + ("n_workers",), cl["n_workers"], ge=1, integer=True)
+        chk.number(loc + ("threads_per_worker",),
+                   cl.get("threads_per_worker", Cluster.threads_per_worker), ge=1, integer=True)
+        return
+    if isinstance(device, str) and device not in ("auto", "cuda"):
+        chk.add(("device",), device, "auto or cuda with cluster.kind: slurm (each worker sees "
+                "only its own GPU)")
+    chk.number(loc + ("jobs",), cl.get("jobs", Cluster.jobs), ge=1, integer=True)
+    gpus = cl.get("gpus_per_job", Cluster.gpus_per_job)
+    gpus_ok = chk.number(loc + ("gpus_per_job",), gpus, ge=1, integer=True)
+    if cl.get("cores_per_job") is not None and gpus_ok:
+        chk.number(loc + ("cores_per_job",), cl["cores_per_job"], ge=gpus, integer=True,
+                   allowed=f"an integer >= gpus_per_job = {gpus} (one core per worker at least)")
+    wall = cl.get("walltime")
+    if wall is not None and walltime_seconds(wall) is None:
+        chk.add(loc + ("walltime",), wall, WALLTIME_FORMS + ", e.g. '04:00:00' or '1-12:00:00'")
+    memory = cl.get("memory")
+    if memory is None and chk.valid(loc + ("memory",)):
+        chk.problems.append("cluster.memory: missing; allowed: the host memory of one job, e.g. "
+                            "'64GiB' (required with cluster.kind: slurm)")
+    elif memory is not None and chk.valid(loc + ("memory",)):
+        from dask.utils import parse_bytes
+
+        try:
+            ok = parse_bytes(memory) > 0
+        except (ValueError, TypeError):
+            ok = False
+        if not ok:
+            chk.add(loc + ("memory",), memory, "a size such as '64GiB' or '500MB'")
+    if chk.valid(loc + ("job_extra_directives",)):
+        for i, d in enumerate(cl.get("job_extra_directives") or []):
+            if not d.strip().startswith("-"):
+                chk.add(loc + ("job_extra_directives", i), d,
+                        "a SLURM option such as '--constraint=a100' (without '#SBATCH')")
+
+
 def parse_sweep(text: str, source: str = "sweep", path: str | None = None) -> SweepConfig:
     """Validate a sweep file's text; see `load_sweep`."""
     data, problems = _load_yaml(text, source)
@@ -504,15 +659,12 @@ def parse_sweep(text: str, source: str = "sweep", path: str | None = None) -> Sw
     dev = data.get("device")
     if dev is not None and chk.valid(("device",)) and not _DEVICE_PATTERN.match(dev):
         chk.add(("device",), dev, "'auto', 'cpu', 'cuda' or 'cuda:N'")
-    cl = data.get("cluster")
-    if isinstance(cl, dict) and chk.valid(("cluster",)):
-        if cl.get("scheduler") is not None and cl.get("n_workers") is not None:
-            chk.add(("cluster", "n_workers"), cl["n_workers"],
-                    "either cluster.scheduler (an existing cluster) or cluster.n_workers (a local one)")
-        if cl.get("n_workers") is not None:
-            chk.number(("cluster", "n_workers"), cl["n_workers"], ge=1, integer=True)
-        chk.number(("cluster", "threads_per_worker"), cl.get("threads_per_worker", 1), ge=1,
-                   integer=True)
+    if isinstance(data.get("cluster"), dict) and chk.valid(("cluster",)):
+        _check_cluster(data["cluster"], dev, chk)
+        if data["cluster"].get("kind") == "slurm" and not data.get("checkpoint_every"):
+            chk.warnings.append("cluster.kind: slurm with checkpoint_every: 0: a batch cut off "
+                                "by a job's walltime or a lost node starts again from its "
+                                "first step; set checkpoint_every to resume it instead")
     problems += chk.problems
     if problems or model is None:
         raise ConfigError(problems or ["invalid sweep file"], source)
@@ -534,7 +686,9 @@ def parse_sweep(text: str, source: str = "sweep", path: str | None = None) -> Sw
         warnings.warn(f"{source}: {w}", SweepWarning, stacklevel=3)
     cluster = None
     if model.cluster is not None:
-        cluster = Cluster(**model.cluster.model_dump())
+        values = model.cluster.model_dump()
+        cluster = Cluster(**{**values, "walltime": values["walltime"] or None,
+                             "job_extra_directives": tuple(values["job_extra_directives"])})
     device = None if model.device in (None, "auto") else model.device
     return SweepConfig(scene=model.scene.name, temperatures=tuple(temps), Ms=tuple(Ms),
                        replicas=model.replicas, params=params, device=device,
@@ -577,7 +731,8 @@ def load_sweep(path, overrides: dict | None = None) -> SweepConfig:
 
 def apply_overrides(text: str, overrides: dict, source: str = "sweep") -> str:
     """The sweep file's text with ``overrides`` applied: ``key -> value`` for top-level keys
-    (``steps``, ``temperatures``, ...) and ``scene.<field>`` for the scene section. The result
+    (``steps``, ``temperatures``, ...), ``scene.<field>`` for the scene section and
+    ``cluster.<key>`` for the cluster section (created when the file has none). The result
     (comments dropped) is what `parse_sweep` checks and what the sweep directory keeps.
     Raises ConfigError for a key that is not a sweep key, naming the allowed ones."""
     data, problems = _load_yaml(text, source)
@@ -588,16 +743,19 @@ def apply_overrides(text: str, overrides: dict, source: str = "sweep") -> str:
     bad = []
     for key, value in overrides.items():
         top, _, rest = key.partition(".")
-        if top not in SweepFile.model_fields or (rest and top != "scene") or "." in rest:
+        if top not in SweepFile.model_fields or (rest and top not in ("scene", "cluster")) \
+                or "." in rest:
             bad.append(f"--set {key}: not a sweep key; allowed: "
-                       f"{', '.join(k for k in SweepFile.model_fields if k != 'scene')} or "
-                       "scene.<field> (e.g. scene.mass)")
+                       f"{', '.join(k for k in SweepFile.model_fields if k != 'scene')}, "
+                       "scene.<field> (e.g. scene.mass) or cluster.<key> (e.g. cluster.jobs)")
         elif rest:
-            scene = data.setdefault("scene", {})
-            if not isinstance(scene, dict):
-                bad.append(f"--set {key}: the file's scene is not a mapping")
+            section = data.get(top)
+            if section is None:
+                section = data[top] = {}
+            if not isinstance(section, dict):
+                bad.append(f"--set {key}: the file's {top} is not a mapping")
             else:
-                scene[rest] = value
+                section[rest] = value
         else:
             data[top] = value
     if bad:
