@@ -139,3 +139,41 @@ def fail_batch_at(monkeypatch, temperature: float, M: float):
 
     monkeypatch.setattr(runner, "run_scene", broken)
     return lambda: monkeypatch.setattr(runner, "run_scene", real)
+
+
+def faulty_workers(folder, raise_at=None, die_at=None) -> str:
+    """A Dask worker preload (a file, for ``distributed.worker.preload``) that breaks batches
+    in the worker processes, once each: the batch holding (temperature, M) ``raise_at`` raises
+    RuntimeError("simulated device failure") on its first try, the one holding ``die_at``
+    kills its worker process (``os._exit``: a lost worker). ``folder/<what>`` marks each fault
+    as it happens (workers are processes: the marks are files). Returns the preload's path."""
+    from pathlib import Path
+
+    path = Path(folder) / "faulty_workers.py"
+    path.write_text(f'''
+import os
+from pathlib import Path
+
+FAULTS = {{"raise": {raise_at!r}, "die": {die_at!r}}}
+MARKS = Path({str(folder)!r})
+
+
+def dask_setup(worker):
+    from warpvdw.scenes import runner
+
+    real = runner.run_scene
+
+    def faulty(scene, params, temperatures=None, gradient_coefficients=None, **kw):
+        for what, at in FAULTS.items():
+            if at and at[0] in temperatures and at[1] in gradient_coefficients \\
+                    and not (MARKS / what).exists():
+                (MARKS / what).touch()
+                if what == "raise":
+                    raise RuntimeError("simulated device failure")
+                os._exit(1)
+        return real(scene, params, temperatures=temperatures,
+                    gradient_coefficients=gradient_coefficients, **kw)
+
+    runner.run_scene = faulty
+''')
+    return str(path)

@@ -26,7 +26,7 @@ from warpvdw import sweep as sw
 from warpvdw.cli import main
 from warpvdw.problems import ConfigError
 from warpvdw.sweep.config import parse_sweep
-from conftest import fail_batch_at, TINY_SWEEP, assert_index_matches
+from conftest import fail_batch_at, faulty_workers, TINY_SWEEP, assert_index_matches
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -346,14 +346,24 @@ def test_refuses_another_sweep(reference, tmp_path, capsys):
 
 
 def test_dask_local_cluster(reference, tmp_path, monkeypatch):
+    """On an existing scheduler, with one batch that raises on its first try and one whose
+    worker dies under it: both are tried again (cluster.retries, the scheduler's
+    allowed-failures) and the sweep equals the uninterrupted one."""
+    import dask
+
     distributed = pytest.importorskip("distributed")
     path, ref_out, _ = reference
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  dashboard_address=None) as cluster:
+    preload = faulty_workers(tmp_path, raise_at=(0.9, 1.0), die_at=(0.7, 0.0))
+    with dask.config.set({"distributed.worker.preload": [preload]}), \
+            distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                     dashboard_address=None) as cluster:
         summary = sw.run_sweep(path, tmp_path / "out", scheduler=cluster.scheduler_address,
                                progress=False)
-    assert summary.ok and len(summary.ran) == 4
+    assert (tmp_path / "raise").exists() and (tmp_path / "die").exists()   # both faults struck
+    assert summary.ok and len(summary.ran) == 4, summary.report()
+    assert not (tmp_path / "out" / "failures").exists() or \
+        not any((tmp_path / "out" / "failures").iterdir())
     assert_same_results(tmp_path / "out", ref_out)
     df = assert_index_matches(tmp_path / "out")     # the client kept the index as tasks ended
     assert (df.batch_state == "finished").all()

@@ -6,6 +6,7 @@
     directory  the sweep directory: manifest, lock, batch files, status
     batch      one batch into its file (or its failure)
     run        run_sweep: refuse, plan, run what is missing, summarise
+    slurm      cluster: {kind: slurm}: SLURM jobs through dask-jobqueue, one GPU a worker
     open       open_sweep: the directory as one lazy Dataset
     index      DIR/index.csv: one row per point, its batch, status and reason
     consolidate  consolidate_sweep: the directory as one netCDF file

@@ -107,14 +107,19 @@ def _worker_device(device: str | None, spread_gpus: bool) -> str | None:
 
 
 def _batch_task(cfg: SweepConfig, spec: BatchSpec, out_dir: str, device: str | None = None,
-                spread_gpus: bool = False, progress: bool = False) -> dict:
+                spread_gpus: bool = False, progress: bool = False,
+                raise_errors: bool = False) -> dict:
     """Run one batch; an exception is recorded in ``DIR/failures/<id>.json`` and returned as
-    ``{"state": "failed", ...}`` instead of raised (KeyboardInterrupt still propagates).
-    This is the Dask task: it writes its own file (workers share the filesystem)."""
+    ``{"state": "failed", ...}`` instead of raised (KeyboardInterrupt still propagates), or,
+    with ``raise_errors``, raised: as a Dask task, so that Dask tries it again (``retries``)
+    and the client records the failure of its last try. This is the Dask task: it writes its
+    own file (workers share the filesystem)."""
     device = _worker_device(device, spread_gpus)
     try:
         return run_batch(cfg, spec, out_dir, device=device, progress=progress)
     except Exception as exc:
+        if raise_errors:
+            raise
         return record_failure(out_dir, spec, f"{type(exc).__name__}: {exc}", traceback.format_exc(),
                               device)
 

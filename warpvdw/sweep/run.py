@@ -40,7 +40,7 @@ from warpvdw.io import prepare_output_dir, write_json_atomic, write_text_atomic
 from warpvdw.problems import ConfigError
 from warpvdw.progress import progress_bar
 from warpvdw.sweep.batch import _batch_task, _probe_device, record_failure
-from warpvdw.sweep.config import SweepConfig, load_sweep
+from warpvdw.sweep.config import Cluster, SweepConfig, load_sweep
 from warpvdw.sweep.directory import (
     BATCHES_DIR,
     FAILURES_DIR,
@@ -199,22 +199,38 @@ def _log_batch(spec, res: dict, seconds: float | None) -> None:
 
 
 @contextlib.contextmanager
-def _dask_client(scheduler: str | None, workers: int | None, cluster_cfg, resources: dict | None):
-    """A distributed Client on an existing scheduler or on a LocalCluster we start (and stop)."""
+def _dask_client(where: "_Where", resources: dict | None):
+    """A distributed Client on an existing scheduler, or on a cluster we start (and stop): a
+    LocalCluster of ``where.workers`` or, for ``cluster.kind: slurm``, SLURM jobs."""
+    import dask
     from distributed import Client, LocalCluster
 
+    cl = where.cluster
     cluster = None
     try:
-        if scheduler is not None:
+        if where.scheduler is not None:
             try:
-                client = Client(scheduler, timeout="30s")
+                client = Client(where.scheduler, timeout="30s")
             except Exception as exc:
-                raise SweepError([f"scheduler: cannot connect to {scheduler!r} ({exc}); allowed: the "
-                                  "address of a running dask scheduler, e.g. tcp://host:8786"]) from None
+                raise SweepError([f"scheduler: cannot connect to {where.scheduler!r} ({exc}); "
+                                  "allowed: the address of a running dask scheduler, e.g. "
+                                  "tcp://host:8786"]) from None
+            _log_dashboard(client)
+        elif where.slurm:
+            from warpvdw.sweep import slurm
+
+            cluster = slurm.start_cluster(cl)
+            client = Client(cluster)
+            _log_dashboard(client)
+            log.warning("%s; %d SLURM job%s submitted (squeue -u $USER), waiting for the first "
+                        "worker", slurm.describe(cl), cl.jobs, "s" if cl.jobs != 1 else "")
+            log.info("SLURM job script:\n%s", cluster.job_script())
         else:
-            threads = cluster_cfg.threads_per_worker if cluster_cfg else 1
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=threads, processes=True,
-                                   dashboard_address=None, resources=resources)
+            # a worker lost while it runs a batch: the batch is tried again this many times
+            with dask.config.set({"distributed.scheduler.allowed-failures": cl.retries}):
+                cluster = LocalCluster(n_workers=where.workers,
+                                       threads_per_worker=cl.threads_per_worker, processes=True,
+                                       dashboard_address=None, resources=resources)
             client = Client(cluster)
         try:
             yield client
@@ -223,6 +239,20 @@ def _dask_client(scheduler: str | None, workers: int | None, cluster_cfg, resour
     finally:
         if cluster is not None:
             cluster.close()
+
+
+def _log_dashboard(client) -> None:
+    """The dashboard link of the scheduler ``client`` talks to, on the log: at warning level,
+    so that ``warpvdw run`` shows it by default (``-q`` hides it)."""
+    try:
+        link = client.dashboard_link or ""
+    except Exception:       # a scheduler without a dashboard service
+        link = ""
+    if link:
+        log.warning("dask dashboard: %s", link)
+    else:
+        log.warning('dask dashboard: not running (the scheduler needs bokeh: pip install '
+                    '"warpvdw[slurm]")')
 
 
 def _workers_with(client, resource: str) -> int:
@@ -234,9 +264,10 @@ def _workers_with(client, resource: str) -> int:
 
 
 def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus,
-              on_done) -> list[dict]:
+              on_done, retries: int = Cluster.retries) -> list[dict]:
     """One Dask task per batch of ``specs``; ``on_done(spec, result)`` here (the client) as
-    each task ends."""
+    each task ends. A batch that raises is tried again ``retries`` times (on any worker; it
+    resumes from its checkpoint) and recorded as failed here when its last try fails."""
     import uuid
 
     from distributed import as_completed
@@ -245,8 +276,8 @@ def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus,
     futures = {}
     for spec in specs:
         fut = client.submit(_batch_task, cfg, spec, str(out), device, spread_gpus, False,
-                            key=f"warpvdw-batch-{spec.batch_id}-{token}", pure=False,
-                            resources=resources, retries=0)
+                            raise_errors=True, key=f"warpvdw-batch-{spec.batch_id}-{token}",
+                            pure=False, resources=resources, retries=retries)
         futures[fut.key] = (fut, spec)
     results = []
     bar = progress_bar(len(specs), "batches (dask)", "batch", enabled=progress)
@@ -255,9 +286,9 @@ def _run_dask(client, cfg, specs, out, device, progress, resources, spread_gpus,
             spec = futures[fut.key][1]
             if fut.status == "finished":
                 res = fut.result()
-            else:  # the task itself died (worker lost, cancelled, ...)
+            else:  # its last try raised, or its workers died (KilledWorker), or cancelled
                 exc = fut.exception()
-                tb = "".join(traceback.format_tb(fut.traceback())) if fut.traceback() else ""
+                tb = "".join(traceback.format_exception(type(exc), exc, fut.traceback()))
                 res = record_failure(out, spec, f"{type(exc).__name__}: {exc}", tb, device)
             if res["state"] == "failed":
                 bar.write(f"batch {spec.batch_id} failed: {res['reason']}")
@@ -301,7 +332,10 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
         out_dir: sweep directory (created).
         device: overrides the file's ``device`` (cpu, cuda, cuda:N; None: file, else auto).
         scheduler: address of a running Dask scheduler: one task per batch there
-            (overrides ``cluster.scheduler``).
+            (overrides the ``cluster:`` section, a slurm one too). Without it or
+            ``workers``, ``cluster: {kind: slurm}`` submits SLURM jobs (`warpvdw.sweep.slurm`).
+            On Dask a batch that raises or loses its worker is tried again
+            ``cluster.retries`` times (default 2).
         workers: start a local Dask cluster of this many worker processes (overrides
             ``cluster.n_workers``; 1: run here, in turn). ``"auto"`` (what ``warpvdw run``
             passes by default): on the CPU, one worker process per usable core, at most one
@@ -325,6 +359,10 @@ def run_sweep(sweep_path, out_dir, device: str | None = None, scheduler: str | N
     cfg = resolve_time_step(cfg)
     out = Path(out_dir)
     where = _Where.of(cfg, device, scheduler, workers)
+    if where.slurm:
+        from warpvdw.sweep import slurm
+
+        slurm.check_can_submit()
     if out.exists():
         _check_directory(out, cfg)  # refuse before creating anything
     # the device a local run (or a local cluster) will use: checked before anything is created
@@ -372,9 +410,10 @@ class _Where:
     requested: str | None
     scheduler: str | None
     workers: int | None
-    cluster: object
+    cluster: Cluster
     gpu_resource: str
     auto_cores: int = 0
+    slurm: bool = False
 
     @classmethod
     def of(cls, cfg: SweepConfig, device, scheduler, workers) -> "_Where":
@@ -388,15 +427,20 @@ class _Where:
         if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                     or workers < 1):
             raise SweepError([f"--workers: got {workers!r}; allowed: an integer >= 1 or auto"])
-        cl = cfg.cluster
-        if scheduler is None and workers is None and cl is not None:
+        cl = cfg.cluster or Cluster()
+        slurm = cl.kind == "slurm" and scheduler is None and workers is None
+        if scheduler is None and workers is None and cl.kind == "dask":
             scheduler, workers = cl.scheduler, cl.n_workers
         if workers == 1 and scheduler is None:
             workers = None          # one worker: run here, no cluster
-        return cls(requested=device if device is not None else cfg.device, scheduler=scheduler,
-                   workers=workers, cluster=cl,
-                   gpu_resource=cl.gpu_resource if cl is not None else "GPU",
-                   auto_cores=usable_cores() if auto else 0)
+        requested = device if device is not None else cfg.device
+        if slurm and requested not in (None, "cuda"):
+            raise SweepError([f"--device: got {requested!r}; allowed: cuda with cluster.kind: "
+                              "slurm (each worker sees only its own GPU), or --workers N / "
+                              "--scheduler ADDRESS to run elsewhere"])
+        return cls(requested=requested, scheduler=scheduler, workers=workers, cluster=cl,
+                   gpu_resource=cl.gpu_resource, auto_cores=usable_cores() if auto else 0,
+                   slurm=slurm)
 
     def cpu_workers(self, probe: dict) -> int:
         """Worker processes a new CPU tiling is cut for (1: no split)."""
@@ -417,11 +461,12 @@ class _Where:
 
     @property
     def dask(self) -> bool:
-        return self.scheduler is not None or self.workers is not None
+        return self.remote or self.workers is not None
 
     @property
     def remote(self) -> bool:
-        return self.scheduler is not None
+        """The batches run on machines we do not see: their device decides the tiling."""
+        return self.scheduler is not None or self.slurm
 
 
 def usable_cores() -> int:
@@ -438,14 +483,19 @@ def _connect(stack, where: _Where, local_probe):
         probe = local_probe
         cuda = probe["device"].startswith("cuda")
         resources = {where.gpu_resource: 1} if cuda else None
-        client = stack.enter_context(_dask_client(None, where.workers, where.cluster, resources))
+        client = stack.enter_context(_dask_client(where, resources))
         return client, probe, cuda and where.requested in (None, "cuda")
     if where.remote:
-        client = stack.enter_context(_dask_client(where.scheduler, None, where.cluster, None))
+        client = stack.enter_context(_dask_client(where, None))
         try:
             probe = client.submit(_probe_device, where.requested, pure=False).result()
         except ValueError as exc:
             raise SweepError([f"device (on the cluster's workers): {exc}"]) from None
+        if where.slurm and not probe["device"].startswith("cuda"):
+            raise SweepError([f"cluster.kind: slurm, but the workers (on {probe['host']}) see no "
+                              "GPU; check cluster.gpus_per_job, cluster.queue and the GPU "
+                              "directive (--gres) in `warpvdw run --dry-run`"])
+        log.info("first worker on %s: %s", probe["host"], probe["device"])
         return client, probe, False
     return None, local_probe, False
 
@@ -505,7 +555,7 @@ def _execute(cfg: SweepConfig, todo, out: Path, client, where: _Where, probe: di
                           f"workers with `dask worker ADDRESS --resources {where.gpu_resource}=1` "
                           "(one per GPU), or set cluster.gpu_resource"])
     return _run_dask(client, cfg, todo, out, where.requested, progress, resources, spread,
-                     on_done)
+                     on_done, retries=where.cluster.retries)
 
 
 def _probe_or_error(device):
@@ -530,6 +580,17 @@ def dry_run(sweep_path, device: str | None = None, workers: int | str | None = N
         raise ConfigError(problems, str(sweep_path))
     cfg = resolve_time_step(cfg)
     where = _Where.of(cfg, device, None, workers)
+    if where.slurm:     # planned for a GPU of unknown free memory: nothing here is probed
+        from warpvdw.sweep import slurm
+
+        script = slurm.job_script(where.cluster)
+        size = cfg.batch_size or default_batch_size(cfg.params, "cuda", free_memory=0)
+        return "\n".join([
+            plan_report(cfg, "cuda", batch_size=size), f"  {slurm.describe(where.cluster)}; "
+            "the wall time above is for one GPU; without batch_size, the batches are sized on "
+            "the workers' GPU at run time",
+            f"  SLURM job script (each of the {where.cluster.jobs} jobs; the scheduler address "
+            "is filled in at run time):", "", script])
     probe = _probe_or_error(where.requested)
     n = where.cpu_workers(probe) if not where.remote else 1
     return plan_report(cfg, probe["device"], n_workers=n)
