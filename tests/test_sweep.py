@@ -400,6 +400,20 @@ def test_cpu_tiling_gives_every_worker_the_same_work(temps, Ms, replicas, worker
     assert len(specs) == expect_batches
 
 
+@pytest.mark.parametrize("fork", [True, False])
+def test_local_cpu_workers_are_forked_with_warpvdw_loaded(fork):
+    """CPU workers are forked from the running process (its modules loaded: no fresh
+    interpreter's imports before the first batch); GPU workers are spawned."""
+    import warpvdw.engine.batch  # noqa: F401  (loaded here, so a forked worker has it)
+    from warpvdw.sweep.config import Cluster
+
+    where = warpvdw.sweep.run._Where(requested="cpu", scheduler=None, workers=2,
+                                     cluster=Cluster(), gpu_resource="GPU")
+    with warpvdw.sweep.run._dask_client(where, None, fork=fork) as client:
+        loaded = client.run(lambda: "warpvdw.engine.batch" in sys.modules)
+    assert len(loaded) == 2 and set(loaded.values()) == {fork}
+
+
 def test_cpu_runs_use_every_core_by_default(tmp_path, monkeypatch, capsys):
     """`warpvdw run` on the CPU: one worker process per core (2 here, whatever the machine),
     a tiling cut for them, and the same numbers as a run in turn."""

@@ -199,46 +199,56 @@ def _log_batch(spec, res: dict, seconds: float | None) -> None:
 
 
 @contextlib.contextmanager
-def _dask_client(where: "_Where", resources: dict | None):
+def _dask_client(where: "_Where", resources: dict | None, fork: bool = False):
     """A distributed Client on an existing scheduler, or on a cluster we start (and stop): a
-    LocalCluster of ``where.workers`` or, for ``cluster.kind: slurm``, SLURM jobs."""
+    LocalCluster of ``where.workers`` or, for ``cluster.kind: slurm``, SLURM jobs. ``fork``:
+    the local workers are forked from this process (CPU work only, see below)."""
     import dask
     from distributed import Client, LocalCluster
 
     cl = where.cluster
     cluster = None
-    try:
-        if where.scheduler is not None:
-            try:
-                client = Client(where.scheduler, timeout="30s")
-            except Exception as exc:
-                raise SweepError([f"scheduler: cannot connect to {where.scheduler!r} ({exc}); "
-                                  "allowed: the address of a running dask scheduler, e.g. "
-                                  "tcp://host:8786"]) from None
-            _log_dashboard(client)
-        elif where.slurm:
-            from warpvdw.sweep import slurm
+    local = where.scheduler is None and not where.slurm
+    # A local CPU worker forked from this process has warpvdw and Warp loaded already: it
+    # starts at once instead of after a fresh interpreter's ~2.5 s of imports (sweeps/quick.yaml
+    # on 2 cores: 25.0 -> 20.4 s, BENCHMARKS.md). Never for GPU workers: a forked child cannot
+    # use its parent's CUDA context. The setting stays while the cluster lives (a lost worker
+    # is restarted the same way); allowed-failures: a worker lost while it runs a batch, the
+    # batch is tried again this many times.
+    config = {"distributed.scheduler.allowed-failures": cl.retries,
+              "distributed.worker.multiprocessing-method": "fork" if fork else "spawn"}
+    with dask.config.set(config) if local else contextlib.nullcontext():
+        try:
+            if where.scheduler is not None:
+                try:
+                    client = Client(where.scheduler, timeout="30s")
+                except Exception as exc:
+                    raise SweepError([f"scheduler: cannot connect to {where.scheduler!r} ({exc}); "
+                                      "allowed: the address of a running dask scheduler, e.g. "
+                                      "tcp://host:8786"]) from None
+                _log_dashboard(client)
+            elif where.slurm:
+                from warpvdw.sweep import slurm
 
-            cluster = slurm.start_cluster(cl)
-            client = Client(cluster)
-            _log_dashboard(client)
-            log.warning("%s; %d SLURM job%s submitted (squeue -u $USER), waiting for the first "
-                        "worker", slurm.describe(cl), cl.jobs, "s" if cl.jobs != 1 else "")
-            log.info("SLURM job script:\n%s", cluster.job_script())
-        else:
-            # a worker lost while it runs a batch: the batch is tried again this many times
-            with dask.config.set({"distributed.scheduler.allowed-failures": cl.retries}):
+                cluster = slurm.start_cluster(cl)
+                client = Client(cluster)
+                _log_dashboard(client)
+                log.warning("%s; %d SLURM job%s submitted (squeue -u $USER), waiting for the "
+                            "first worker", slurm.describe(cl), cl.jobs,
+                            "s" if cl.jobs != 1 else "")
+                log.info("SLURM job script:\n%s", cluster.job_script())
+            else:
                 cluster = LocalCluster(n_workers=where.workers,
                                        threads_per_worker=cl.threads_per_worker, processes=True,
                                        dashboard_address=None, resources=resources)
-            client = Client(cluster)
-        try:
-            yield client
+                client = Client(cluster)
+            try:
+                yield client
+            finally:
+                client.close()
         finally:
-            client.close()
-    finally:
-        if cluster is not None:
-            cluster.close()
+            if cluster is not None:
+                cluster.close()
 
 
 def _log_dashboard(client) -> None:
@@ -483,7 +493,7 @@ def _connect(stack, where: _Where, local_probe):
         probe = local_probe
         cuda = probe["device"].startswith("cuda")
         resources = {where.gpu_resource: 1} if cuda else None
-        client = stack.enter_context(_dask_client(where, resources))
+        client = stack.enter_context(_dask_client(where, resources, fork=not cuda))
         return client, probe, cuda and where.requested in (None, "cuda")
     if where.remote:
         client = stack.enter_context(_dask_client(where, None))
