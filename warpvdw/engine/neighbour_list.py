@@ -54,6 +54,23 @@ def list_capacity(physics: Physics, radius: float, min_mass: float, mean_number_
     return max(1, math.ceil(density * ball_volume(radius, dim)) + 1)   # + 1: the particle itself
 
 
+@wp.func
+def listed_length(nbr_count: wp.array(dtype=wp.int32), tid: int, capacity: int) -> int:
+    """Entries of thread ``tid``'s list, or -1 when they overflowed the capacity (then the pass
+    searches the grid for it)."""
+    count = nbr_count[tid]
+    if count > capacity:
+        return -1
+    return count
+
+
+@wp.func
+def listed_neighbour(nbr: wp.array(dtype=wp.int32), nbr_count: wp.array(dtype=wp.int32), c: int,
+                     tid: int) -> int:
+    """Entry c of thread ``tid``'s list (entry-major: a warp's reads are contiguous)."""
+    return nbr[c * nbr_count.shape[0] + tid]
+
+
 class NeighbourList:
     """Device storage of the list for ``n`` particles.
 

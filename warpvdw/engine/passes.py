@@ -26,7 +26,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from warpvdw.engine.kernels import lucy
-from warpvdw.engine.neighbour_list import uses_list
+from warpvdw.engine.neighbour_list import listed_length, listed_neighbour, uses_list
 from warpvdw.engine.neighbours import periodic_functions, query_function
 from warpvdw.engine.physics import Effects
 from warpvdw.engine.terms import (
@@ -228,16 +228,13 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
             G = mat()
             g = vec()
             lap = zero
-            searched = True
+            count = int(-1)
             if wp.static(listed):
-                count = nbr_count[tid]
-                if count <= capacity:
-                    searched = False
-                    for c in range(count):
-                        G, g, lap = gradient_pair(G, g, lap, i, nbr[c * nbr_count.shape[0] + tid],
-                                                  xi, vi, rb_i, x, v, mass, rho, rhobar, hs, box,
-                                                  h0, H0)
-            if searched:
+                count = listed_length(nbr_count, tid, capacity)
+            for c in range(count):
+                G, g, lap = gradient_pair(G, g, lap, i, listed_neighbour(nbr, nbr_count, c, tid),
+                                          xi, vi, rb_i, x, v, mass, rho, rhobar, hs, box, h0, H0)
+            if count < 0:
                 for j in neighbours(grid, points[i], qr, r):
                     G, g, lap = gradient_pair(G, g, lap, i, j, xi, vi, rb_i, x, v, mass, rho,
                                               rhobar, hs, box, h0, H0)
@@ -347,19 +344,17 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
         A_Hi = A_hi
         if wp.static(cohesion_tensor):
             A_Hi = stress_H[i]
-        searched = True
+        count = int(-1)
         if wp.static(listed):
-            count = nbr_count[tid]
-            if count <= capacity:
-                searched = False
-                for c in range(count):
-                    j = nbr[c * nbr_count.shape[0] + tid]
-                    if j != i:
-                        acc, du, phi = force_pair(acc, du, phi, i, j, xi, vi, A_hi, A_Hi, x, v,
-                                                  mass, box, h0, H0, hs, rho, temperature,
-                                                  sound_speed, stress_h, stress_H, alpha, beta,
-                                                  conductivity, core_strength, core_radius)
-        if searched:
+            count = listed_length(nbr_count, tid, capacity)
+        for c in range(count):
+            j = listed_neighbour(nbr, nbr_count, c, tid)
+            if j != i:
+                acc, du, phi = force_pair(acc, du, phi, i, j, xi, vi, A_hi, A_Hi, x, v, mass, box,
+                                          h0, H0, hs, rho, temperature, sound_speed, stress_h,
+                                          stress_H, alpha, beta, conductivity, core_strength,
+                                          core_radius)
+        if count < 0:
             for j in neighbours(grid, points[i], qr, r):
                 if j != i:
                     acc, du, phi = force_pair(acc, du, phi, i, j, xi, vi, A_hi, A_Hi, x, v, mass,
