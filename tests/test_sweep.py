@@ -520,3 +520,24 @@ def test_set_overrides_sweep_keys_and_names_bad_ones(tmp_path, capsys):
         err = capsys.readouterr().err
         assert code == 2 and words in err and "Traceback" not in err, err
         assert not (tmp_path / "bad").exists()
+
+
+def test_whole_run_reads_each_batch_phases(reference, capsys):
+    """benchmarks/whole_run.py: per batch the particles and steps of the sweep file, the
+    stepping as the sum of the equilibration and production seconds, within the batch's
+    wall time (whole seconds)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("whole_run", REPO / "benchmarks" / "whole_run.py")
+    whole_run = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(whole_run)
+    _, out, summary = reference
+    files = sorted((out / "batches").glob("*.nc"))
+    rows = [whole_run.batch_row(f) for f in files]
+    assert len(rows) == 4
+    for row in rows:
+        assert row["particles"] == 64 * 3 and row["steps"] == 10 + 20   # 1 T x 1 M x 3 replicas
+        assert row["stepping"] == row["equilibration"] + row["production_steps"] > 0
+        assert row["stepping"] <= row["wall"] + 1.0
+    assert whole_run.main([str(out), "--wall", "100"]) == 0
+    assert "whole run: 100.0 s" in capsys.readouterr().out
