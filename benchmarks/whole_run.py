@@ -22,8 +22,6 @@ import json
 import sys
 from pathlib import Path
 
-import xarray as xr
-
 try:  # allow running from a checkout without installing the package
     import warpvdw  # noqa: F401
 except ImportError:  # pragma: no cover
