@@ -8,9 +8,11 @@ import pytest
 
 from test_rates_vs_reference import CASES, configuration
 from warpvdw import Batch, Effects, Physics
-from warpvdw.engine.neighbour_list import NeighbourList, list_capacity, uses_list
+from warpvdw.engine.neighbour_list import NeighbourList, list_capacity
 
-LISTED_CASES = ["repulsive", "capillary", "viscosity", "all", "all_adaptive"]
+# tensor stress (the list reaches the largest support) and fused cohesion (it reaches h)
+TENSOR_CASES = ["repulsive", "capillary", "viscosity", "all", "all_adaptive"]
+FUSED_CASES = ["cohesion", "isotropic", "isotropic_adaptive"]
 
 
 def make_batch(dim, case, precision="float32", listed=True, **kw):
@@ -34,8 +36,9 @@ def assert_same_rates(a, b):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_list_holds_exactly_the_pairs_within_the_support(dim):
-    batch, (x, box) = make_batch(dim, "all")
+@pytest.mark.parametrize("case", ["all", "isotropic"])
+def test_list_holds_exactly_the_pairs_within_the_support(dim, case):
+    batch, (x, box) = make_batch(dim, case)
     batch.evaluate_rates()
     nl = batch.neighbour_list
     n, N = batch.n_total, batch.n_per_replica
@@ -70,12 +73,20 @@ def _thread_particles(batch):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("case", LISTED_CASES)
+@pytest.mark.parametrize("case", TENSOR_CASES + FUSED_CASES)
 def test_rates_are_bit_for_bit_those_without_the_list(dim, case):
     listed, _ = make_batch(dim, case, listed=True)
     plain, _ = make_batch(dim, case, listed=False)
     assert listed.neighbour_list.capacity > 0 and plain.neighbour_list.capacity == 0
-    assert_same_rates(listed.evaluate_rates(), plain.evaluate_rates())
+    got, want = listed.evaluate_rates(), plain.evaluate_rates()
+    if case in FUSED_CASES and min(listed.grid.cells) < 3:
+        # under 3 grid cells a side Warp wraps the force pass's own (smaller) search, so the
+        # same pairs come in another order (neighbour_list's docstring): equal to rounding
+        for key in want:
+            np.testing.assert_allclose(got[key], want[key], rtol=2e-5, atol=2e-6 * np.abs(
+                want[key]).max(), err_msg=key)
+        return
+    assert_same_rates(got, want)
 
 
 def test_overflowing_particles_search_the_grid_and_give_the_same_rates():
@@ -102,13 +113,15 @@ def test_trajectory_is_the_same_with_and_without_the_list():
         np.testing.assert_array_equal(runs[0][key], runs[1][key], err_msg=key)
 
 
-def test_default_lists_only_where_a_later_pass_searches_the_largest_support():
-    assert uses_list(Effects(cohesion=True, capillary=True))
-    assert uses_list(Effects(cohesion=False))
-    assert not uses_list(Effects(cohesion=True))        # fused: the force pass searches only h
-    fused, _ = make_batch(2, "cohesion", listed=None)
-    tensor, _ = make_batch(2, "capillary", listed=None)
-    assert fused.neighbour_list.capacity == 0 and tensor.neighbour_list.capacity > 0
+def test_the_list_reaches_the_force_pass_support():
+    """Fused cohesion: the force pass needs only h, and so does its list; a tensor stress
+    lists to the largest support H."""
+    fused, _ = make_batch(2, "cohesion")
+    tensor, _ = make_batch(2, "capillary")
+    assert fused.physics.H == tensor.physics.H == 2 * fused.physics.h
+    assert fused.neighbour_list.radius == pytest.approx(fused.physics.h, rel=1e-4)
+    assert tensor.neighbour_list.radius == pytest.approx(tensor.physics.H, rel=1e-4)
+    assert 3.5 < tensor.neighbour_list.capacity / fused.neighbour_list.capacity < 4.5
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -25,7 +25,7 @@ from warpvdw.engine.conduction_split import ConductionSplit
 from warpvdw.engine.device import resolve_device
 from warpvdw.engine.health import health_kernel
 from warpvdw.engine.integrators import INTEGRATORS, make_integrator
-from warpvdw.engine.neighbour_list import NeighbourList, list_capacity, uses_list
+from warpvdw.engine.neighbour_list import NeighbourList, list_capacity
 from warpvdw.engine.neighbours import NeighbourGrid
 from warpvdw.engine.passes import STATUS_REASONS, make_rate_kernels
 from warpvdw.engine.physics import Effects, Physics
@@ -87,8 +87,8 @@ class Batch:
         graph_capture: record one step as a CUDA graph and replay it (fewer launches; default:
             on for CUDA devices, off on the CPU). The trajectory is the same either way.
         neighbour_list: the density pass lists each particle's neighbours for the later passes
-            (`warpvdw.engine.neighbour_list`): True, False, or None (default: where a later
-            pass searches the largest support). The trajectory is the same either way.
+            (`warpvdw.engine.neighbour_list`; default on). The trajectory is the same either
+            way.
 
     With ``physics.conduction_scheme == "sts"`` the integrator is wrapped in two
     super-time-stepped conduction half steps (`warpvdw.engine.conduction_split`);
@@ -139,7 +139,7 @@ class Batch:
         self.conduction_rate_bound: float | None = None
         #: a fixed RKL2 stage count (overrides the bound; `SceneParameters.conduction_stages`)
         self.conduction_stages_fixed: int | None = None
-        listed = uses_list(self.effects) if neighbour_list is None else bool(neighbour_list)
+        listed = True if neighbour_list is None else bool(neighbour_list)
         self.kernels = k = make_rate_kernels(self.effects, d, scalar, neighbour_mode,
                                              heat_in_forces=not self.split_conduction,
                                              listed=listed)
@@ -180,7 +180,7 @@ class Batch:
         self._total_mass = arr(m.sum(axis=1), wp.float64)
 
         self._allocate_rate_fields(n, R, scalar, k)
-        self.neighbour_list = self._neighbour_list(listed and uses_list(self.effects), m)
+        self.neighbour_list = self._neighbour_list(listed, m)
 
         self._sum = ReplicaSum(R, N, scalar, dev)
         self._sum_out = wp.zeros(R, dtype=wp.float64, device=dev)
@@ -226,11 +226,11 @@ class Batch:
         read when it is off (capacity 0)."""
         if not listed:
             return NeighbourList(1, 0, 0.0, self.device)
+        radius = self.physics.force_pass_support(self.effects)
         mean_density = self.n_per_replica / float(np.prod(self.box))
-        capacity = list_capacity(self.physics, self.max_radius, float(masses.min()), mean_density,
-                                 self.dim)
-        # a hair over the largest support: an ADKE H_ij rounded up must not fall off the list
-        return NeighbourList(self.n_total, capacity, self.max_radius * (1.0 + 1e-5), self.device)
+        capacity = list_capacity(self.physics, radius, float(masses.min()), mean_density, self.dim)
+        # a hair over the support: an ADKE h_ij rounded up must not fall off the list
+        return NeighbourList(self.n_total, capacity, radius * (1.0 + 1e-5), self.device)
 
     # ------------------------------------------------------------------ rates
     def _neighbour_inputs(self):

@@ -1,13 +1,18 @@
 """The neighbour list of one rate evaluation: the density pass filters the hash grid's
-candidates once and writes, per particle, the indices of those closer than the largest
-support; the stress (gradient) and force passes that search that far read the list instead of
-filtering the candidates again.
+candidates once and writes, per particle, the indices of those closer than the force pass's
+support (`Physics.force_pass_support`: the largest support, or h when the cohesion is fused
+into the density pass); the force pass and the gradient pass of a tensor stress (whose support
+is then the largest too) read the list instead of filtering the candidates again.
 
-The grid's cells are one support wide, so a query visits 3^d cells (9 in 2D): about
-9 / pi = 2.9 candidates per neighbour. Reading the list saves that filter (a gather of the
-candidate's position, a minimum image and a distance) in every later pass. The list holds the
-candidates in the grid's visiting order, so a pass over it adds the same pair terms in the same
-order as a pass over the grid: the rates are bit for bit the same with and without it.
+The grid's cells are one largest support wide, so a query visits 3^d cells (9 in 2D): about
+9 / pi = 2.9 candidates per neighbour, and a force pass within h = H / 2 visits 2^d cells for
+about 4 / (pi / 4) = 5 candidates per neighbour. Reading the list saves that filter (a gather
+of the candidate's position, a minimum image and a distance) in every later pass. The list
+holds the candidates in the grid's visiting order, so a pass over it adds the same pair terms
+in the same order as a pass over the grid: the rates are bit for bit the same with and
+without it. (With the cohesion fused, the force pass's own search visits a sub-range of the
+density pass's cells, in the same order, except in a box under 3 cells a side, where Warp wraps
+the range: there the same pairs are added in another order.)
 
 Layout: entry c of the particle visited by thread ``tid`` is ``nbr[c * n + tid]`` (threads
 follow the grid's cell order, so a warp's reads of entry c are contiguous). A particle with
@@ -28,13 +33,6 @@ from warpvdw.engine.physics import Effects, Physics
 CLOSE_PACKING_MARGIN = 1.2
 #: Without a co-volume (b = 0): neighbours at this many times the mean number density.
 MEAN_DENSITY_MARGIN = 4.0
-
-
-def uses_list(effects: Effects) -> bool:
-    """Whether a later pass searches the largest support (the gradient pass of a tensor
-    stress, or a force pass whose cohesion is not fused into the density pass), i.e. whether a
-    list pays for its writes."""
-    return effects.tensor_stress or not effects.cohesion_in_density_pass
 
 
 def ball_volume(radius: float, dim: int) -> float:

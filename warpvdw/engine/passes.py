@@ -26,7 +26,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from warpvdw.engine.kernels import lucy
-from warpvdw.engine.neighbour_list import listed_length, listed_neighbour, uses_list
+from warpvdw.engine.neighbour_list import listed_length, listed_neighbour
 from warpvdw.engine.neighbours import periodic_functions, query_function
 from warpvdw.engine.physics import Effects
 from warpvdw.engine.terms import (
@@ -68,21 +68,19 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str,
         mode: neighbour mode, ``"groups"`` or ``"zplanes"`` (see `warpvdw.engine.neighbours`).
         heat_in_forces: sum the conduction pair in the force pass (False under the split
             scheme, `warpvdw.engine.conduction_split`, which integrates it apart).
-        listed: the density pass writes each particle's neighbours within the largest support
-            into a `warpvdw.engine.neighbour_list.NeighbourList`, and the later passes that
-            search that far read it instead of filtering the grid's candidates again
-            (`neighbour_list.uses_list`).
+        listed: the density pass writes each particle's neighbours within the force pass's
+            support (`Physics.force_pass_support`) into a
+            `warpvdw.engine.neighbour_list.NeighbourList`, and the force pass and the gradient
+            pass read it instead of filtering the grid's candidates again.
     """
     vec = wp.types.vector(dim, scalar)
     mat = wp.types.matrix((dim, dim), scalar)
     tensor = effects.tensor_stress
     stress_t = mat if tensor else scalar
     types = SimpleNamespace(vec=vec, mat=mat, stress_t=stress_t)
-    listed = listed and uses_list(effects)
     density = _density_pass(effects, dim, scalar, mode, types, listed)
     stress = _stress_pass(effects, dim, scalar, mode, types, listed)
-    forces = _force_pass(effects, dim, scalar, mode, types, heat_in_forces,
-                         listed and not effects.cohesion_in_density_pass)
+    forces = _force_pass(effects, dim, scalar, mode, types, heat_in_forces, listed)
     pilot, length = adaptive_h.kernels(dim, scalar, mode)
     return SimpleNamespace(pilot_density=pilot, adaptive_length=length, density=density,
                            stress=stress, forces=forces, vec=vec, mat=mat, stress_t=stress_t)
@@ -91,7 +89,7 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str,
 def _density_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool):
     """Pass 1: rho (and rhobar; with the fused cohesion, its pair force and work). When
     ``listed`` it also writes the neighbour list: every candidate j closer than
-    ``list_radius``, in the grid's visiting order, at ``nbr[c * n + tid]`` (c < capacity; the
+    ``list_radius`` (the force pass's support), in the grid's visiting order, at ``nbr[c * n + tid]`` (c < capacity; the
     count may exceed it, and the later passes then search the grid for that particle)."""
     vec = t.vec
     kernel_w, _ = lucy(dim, scalar)
