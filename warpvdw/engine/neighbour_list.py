@@ -14,8 +14,8 @@ without it. (With the cohesion fused, the force pass's own search visits a sub-r
 density pass's cells, in the same order, except in a box under 3 cells a side, where Warp wraps
 the range: there the same pairs are added in another order.)
 
-Layout: entry c of the particle visited by thread ``tid`` is ``nbr[c * n + tid]`` (threads
-follow the grid's cell order, so a warp's reads of entry c are contiguous). A particle with
+Layout (`list_slot`): entry c of the particle visited by thread ``tid`` is ``nbr[c * n + tid]``
+(threads follow the grid's cell order, so a warp's reads of entry c are contiguous). A particle with
 more neighbours than ``capacity`` has its count (> capacity) recorded and the later passes
 search the grid for it, so the capacity sets memory and speed, never the result.
 """
@@ -26,7 +26,7 @@ import math
 
 import warp as wp
 
-from warpvdw.engine.physics import Effects, Physics
+from warpvdw.engine.physics import Physics
 
 #: Capacity margin over the neighbours at close packing (rho b = 1, where a replica is frozen):
 #: the densest liquid of the phase diagram (T = 0.5) is at 0.85 of it.
@@ -63,10 +63,17 @@ def listed_length(nbr_count: wp.array(dtype=wp.int32), tid: int, capacity: int) 
 
 
 @wp.func
+def list_slot(nbr_count: wp.array(dtype=wp.int32), c: int, tid: int) -> int:
+    """Index of entry c of thread ``tid``'s list: entry-major, c n + tid, so that a warp's
+    accesses to entry c are contiguous."""
+    return c * nbr_count.shape[0] + tid
+
+
+@wp.func
 def listed_neighbour(nbr: wp.array(dtype=wp.int32), nbr_count: wp.array(dtype=wp.int32), c: int,
                      tid: int) -> int:
-    """Entry c of thread ``tid``'s list (entry-major: a warp's reads are contiguous)."""
-    return nbr[c * nbr_count.shape[0] + tid]
+    """Entry c of thread ``tid``'s list."""
+    return nbr[list_slot(nbr_count, c, tid)]
 
 
 class NeighbourList:
@@ -74,7 +81,7 @@ class NeighbourList:
 
     Attributes:
         capacity: K, entries per particle.
-        radius: the list's cut-off (the largest support), length.
+        radius: the list's cut-off (the force pass's support), length.
         neighbours: (K n,) int32 particle indices, entry c of thread tid at c n + tid.
         counts: (n,) int32 neighbours found per thread (may exceed K: then not listed).
     """
@@ -84,10 +91,6 @@ class NeighbourList:
         self.radius = float(radius)
         self.neighbours = wp.zeros(self.capacity * n, dtype=wp.int32, device=device)
         self.counts = wp.zeros(n, dtype=wp.int32, device=device)
-
-    @property
-    def nbytes(self) -> int:
-        return 4 * (self.neighbours.shape[0] + self.counts.shape[0])
 
     def overflowed(self) -> int:
         """How many particles had more neighbours than the capacity at the last density pass

@@ -26,7 +26,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from warpvdw.engine.kernels import lucy
-from warpvdw.engine.neighbour_list import listed_length, listed_neighbour
+from warpvdw.engine.neighbour_list import list_slot, listed_length, listed_neighbour
 from warpvdw.engine.neighbours import periodic_functions, query_function
 from warpvdw.engine.physics import Effects
 from warpvdw.engine.terms import (
@@ -89,8 +89,9 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str,
 def _density_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool):
     """Pass 1: rho (and rhobar; with the fused cohesion, its pair force and work). When
     ``listed`` it also writes the neighbour list: every candidate j closer than
-    ``list_radius`` (the force pass's support), in the grid's visiting order, at ``nbr[c * n + tid]`` (c < capacity; the
-    count may exceed it, and the later passes then search the grid for that particle)."""
+    ``list_radius`` (the force pass's support), in the grid's visiting order, in the entries
+    c < capacity of `neighbour_list.list_slot` (the count may exceed the capacity; the later
+    passes then search the grid for that particle)."""
     vec = t.vec
     kernel_w, _ = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
@@ -130,7 +131,7 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool
             if wp.static(listed):
                 if rr < list_radius * list_radius:
                     if listed_count < capacity:
-                        nbr[listed_count * nbr_count.shape[0] + tid] = j
+                        nbr[list_slot(nbr_count, listed_count, tid)] = j
                     listed_count += 1
             h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
             dist = wp.sqrt(rr)
