@@ -1,15 +1,18 @@
-"""Device bytes per particle of a batch, per effect set, and the largest batch the card holds.
+"""Device bytes per particle of a batch, per effect set, and the largest batch a card holds.
 
     python benchmarks/memory.py --device cuda --shape 64x4096 --effects full capillary cohesion
-    python benchmarks/memory.py --device cuda --shape 64x8266 --mass 0.25 --h 3 --H 6
+    python benchmarks/memory.py --device cpu --shape 4x4096 --mass 0.25 --h 3 --H 6
 
-Builds the benchmark batch of `warpvdw.studies.bench.build_batch` (or, with --mass/--h/--H, the
-same lattice at that resolution), takes one step (every lazily allocated array, the graph and
-the grid exist then) and reads the drop of the device's free memory (CUDA; the allocator's
-pool is released between rows). It prints bytes a particle with the neighbour list on and
-off, the list's share, the estimate the sweep planner uses
-(`warpvdw.sweep.resources.device_bytes_per_particle`) and the particles that fit in the free
-memory at that rate.
+Builds the benchmark lattice of `warpvdw.studies.bench.build_batch` (with --mass/--h/--H at
+that resolution) and takes one step (every lazily allocated array exists then). On CUDA it
+reads the drop of the device's free memory (the allocator's pool released between rows; the
+CUDA graph and the grid's sort buffers included). On the CPU it adds up the Warp arrays the
+batch holds (the same arrays a GPU batch allocates) and the hash grid's own buffers, as Warp
+sizes them (`warp/native/hashgrid.cpp`: 1.5 x the points, doubled for the sort: 24 bytes a
+point, 24 more with groups, 8 a cell). It prints bytes a particle with the neighbour list on
+and off, the list's capacity, the planner's estimate
+(`warpvdw.sweep.resources.device_bytes_per_particle`) and the particles that fit on
+``--card-gib`` (CPU; on CUDA the free memory) at that rate.
 """
 
 import argparse
@@ -42,7 +45,45 @@ def build(R, N, effect_set, device, mass, h, H, listed):
     return batch, params
 
 
+def held_arrays(obj, seen=None, depth=0) -> dict[int, int]:
+    """{pointer: bytes} of every Warp array reachable from ``obj`` through attributes, lists,
+    tuples and dicts of warpvdw objects (depth <= 4)."""
+    seen = {} if seen is None else seen
+    if isinstance(obj, wp.array):
+        if obj.ptr:
+            seen[obj.ptr] = obj.capacity
+        return seen
+    if depth > 4 or id(obj) in seen.setdefault("_visited", set()):
+        return seen
+    seen["_visited"].add(id(obj))
+    if isinstance(obj, (list, tuple)):
+        children = obj
+    elif isinstance(obj, dict):
+        children = obj.values()
+    elif type(obj).__module__.startswith("warpvdw"):
+        children = vars(obj).values() if hasattr(obj, "__dict__") else ()
+    else:
+        return seen
+    for child in children:
+        held_arrays(child, seen, depth + 1)
+    return seen
+
+
+def counted_bytes(batch) -> int:
+    """The batch's Warp arrays and its hash grid's buffers (bytes)."""
+    arrays = held_arrays(batch)
+    arrays.pop("_visited", None)
+    grid = batch.grid
+    points = 24 + (24 if grid.mode == "groups" else 0)
+    cells = int(np.prod(grid.grid_dims))
+    return sum(arrays.values()) + int(1.5 * batch.n_total) * points + 8 * cells
+
+
 def used_bytes(R, N, effect_set, device, mass, h, H, listed):
+    if wp.get_device(device).is_cpu:
+        batch, params = build(R, N, effect_set, device, mass, h, H, listed)
+        batch.step(1)
+        return counted_bytes(batch), batch.neighbour_list.capacity, params
     gc.collect()
     wp.synchronize_device(device)
     free0 = wp.get_device(device).free_memory
@@ -66,23 +107,26 @@ def main(argv=None) -> int:
     ap.add_argument("--mass", type=float, default=1.0)
     ap.add_argument("--h", type=float, default=2.5)
     ap.add_argument("--H", type=float, default=5.0)
+    ap.add_argument("--card-gib", type=float, default=80.0,
+                    help="the card the largest batch is sized for (CPU runs; CUDA: free memory)")
     args = ap.parse_args(argv)
     device = resolve_device(args.device)
-    if wp.get_device(device).is_cpu:
-        print("error: --device: the free-memory reading needs a CUDA device", file=sys.stderr)
-        return 2
-    if wp.is_mempool_enabled(device):
+    cpu = wp.get_device(device).is_cpu
+    if not cpu and wp.is_mempool_enabled(device):
         wp.set_mempool_release_threshold(device, 0)    # freed rows go back to the device
     R, N = args.shape
     print(f"command: python benchmarks/memory.py {' '.join(shlex.quote(a) for a in (argv or sys.argv[1:]))}")
-    print(f"device:  {device_description(device)}, free {wp.get_device(device).free_memory / 2**30:.1f} GiB")
+    room = args.card_gib * 2**30 if cpu else wp.get_device(device).free_memory
+    print(f"device:  {device_description(device)}"
+          + (f" (arrays counted; sized for a {args.card_gib:g} GiB card)" if cpu
+             else f", free {room / 2**30:.1f} GiB"))
     print(f"{'effects':>11} {'list':>4} {'capacity':>8} {'bytes/particle':>15} {'planner':>8} "
           f"{'largest batch (particles)':>26}")
     for eff in args.effects:
         for listed in ("on", "off"):
             used, capacity, params = used_bytes(R, N, eff, device, args.mass, args.h, args.H, listed)
             per = used / (R * N)
-            fits = int(wp.get_device(device).free_memory / per) if per > 0 else 0
+            fits = int(room / per) if per > 0 else 0
             print(f"{eff:>11} {listed if capacity else 'off':>4} {capacity:>8} {per:>15.0f} "
                   f"{device_bytes_per_particle(params):>8} {fits:>26,}", flush=True)
     return 0

@@ -138,3 +138,25 @@ def test_capacity_covers_a_lattice_at_close_packing(dim):
     neighbours = int(((grid**2).sum(axis=1) < radius**2).sum())    # includes the particle
     capacity = list_capacity(physics, radius, mass, 0.0, dim)
     assert neighbours <= capacity <= 1.35 * neighbours
+
+
+@pytest.mark.parametrize("mass,h,H", [(1.0, 2.5, 5.0), (0.25, 3.0, 6.0)])
+def test_planner_memory_estimate_covers_the_arrays_a_batch_holds(mass, h, H):
+    """`device_bytes_per_particle` (what the sweep planner sizes GPU batches by) is at least
+    what a batch allocates, the neighbour list included, for every bench effect set
+    (benchmarks/memory.py counts the arrays and the hash grid's buffers)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "memory.py"
+    spec = importlib.util.spec_from_file_location("memory_benchmark", path)
+    memory = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(memory)
+    from warpvdw.sweep.resources import device_bytes_per_particle
+
+    R, N = 2, 512
+    for effects in ("full", "capillary", "cohesion"):
+        used, capacity, params = memory.used_bytes(R, N, effects, "cpu", mass, h, H, "on")
+        assert capacity > 0
+        per = used / (R * N)
+        assert 4 * capacity < per <= device_bytes_per_particle(params), effects
