@@ -7,8 +7,10 @@
 #
 # Direct coexistence in slab geometry (the standard way in molecular
 # simulation): a liquid slab between two vapour layers, started at the exact
-# coexistence densities, held at each temperature. Sized for a laptop: about
-# a minute on one CPU core (Warp's CPU device is single-threaded).
+# coexistence densities, held at each temperature. Sized for a laptop.
+# Measured on this project's 2-core Intel Xeon (2026-12-16): 21 s with the
+# default one worker process per core, 34 s with --workers 1
+# (python benchmarks/cpu_workers.py sweeps/quick.yaml).
 #
 # What it shows: the liquid branch of the binodal, within about 1 % of the
 # exact van der Waals densities. What it does not: the vapour. With particle
