@@ -160,3 +160,18 @@ def test_planner_memory_estimate_covers_the_arrays_a_batch_holds(mass, h, H):
         assert capacity > 0
         per = used / (R * N)
         assert 4 * capacity < per <= device_bytes_per_particle(params), effects
+
+
+def test_a_huge_batch_gets_fewer_entries_not_a_wrapped_index(monkeypatch):
+    """The kernels index the list with 32-bit integers: capacity x n stays within
+    MAX_ENTRIES (scaled down here), and the rates stay those without the list."""
+    from warpvdw.engine import neighbour_list
+
+    plain, _ = make_batch(2, "all", listed=False)
+    full, _ = make_batch(2, "all", listed=True)
+    n = full.n_total
+    monkeypatch.setattr(neighbour_list, "MAX_ENTRIES", 20 * n + 5)
+    small, _ = make_batch(2, "all", listed=True)
+    assert full.neighbour_list.capacity > 20 and small.neighbour_list.capacity == 20
+    assert_same_rates(small.evaluate_rates(), plain.evaluate_rates())
+    assert small.neighbour_list.overflowed() > 0

@@ -33,6 +33,8 @@ from warpvdw.engine.physics import Physics
 CLOSE_PACKING_MARGIN = 1.2
 #: Without a co-volume (b = 0): neighbours at this many times the mean number density.
 MEAN_DENSITY_MARGIN = 4.0
+#: Entries a list may hold: the kernels index it with 32-bit integers (c n + tid).
+MAX_ENTRIES = 2**31 - 1
 
 
 def ball_volume(radius: float, dim: int) -> float:
@@ -80,14 +82,16 @@ class NeighbourList:
     """Device storage of the list for ``n`` particles.
 
     Attributes:
-        capacity: K, entries per particle.
+        capacity: K, entries per particle (at most MAX_ENTRIES / n).
         radius: the list's cut-off (the force pass's support), length.
         neighbours: (K n,) int32 particle indices, entry c of thread tid at c n + tid.
         counts: (n,) int32 neighbours found per thread (may exceed K: then not listed).
     """
 
     def __init__(self, n: int, capacity: int, radius: float, device):
-        self.capacity = int(capacity)
+        # a batch too large for the full capacity gets fewer entries a particle; the particles
+        # with more neighbours search the grid (slower, the same result)
+        self.capacity = min(int(capacity), MAX_ENTRIES // max(1, n))
         self.radius = float(radius)
         self.neighbours = wp.zeros(self.capacity * n, dtype=wp.int32, device=device)
         self.counts = wp.zeros(n, dtype=wp.int32, device=device)
