@@ -123,6 +123,14 @@ def test_tiling_shapes():
     assert device_bytes_per_particle(cfg.params) > 1024 + 4 * 50    # the list is counted
     assert sw.default_batch_size(cfg.params, "cuda:0", free_memory=2**20) == \
         (2**19) // per_replica
+    # fine particles on a big card: the batch's neighbour list stays within its 32-bit index
+    from warpvdw.engine.neighbour_list import MAX_ENTRIES
+    from warpvdw.scenes.parameters import SceneParameters
+    from warpvdw.sweep.resources import list_entries_per_particle
+    fine = SceneParameters(n_particles=8266, mass=0.25, h=3.0, H=6.0)
+    size = sw.default_batch_size(fine, "cuda:0", free_memory=140 * 2**30)
+    entries = size * 8266 * list_entries_per_particle(fine)
+    assert size < sw.GPU_TARGET_PARTICLES // 8266 and MAX_ENTRIES - 8266 * 1200 < entries <= MAX_ENTRIES
 
 
 # ----------------------------------------------------------------------------- run, files, resume

@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 
 from warpvdw.engine.device import resolve_device
+from warpvdw.engine.neighbour_list import MAX_ENTRIES
 from warpvdw.engine.terms.conduction import rkl2_stages
 from warpvdw.scenes.parameters import needed_effects
 from warpvdw.scenes.time_step import time_step_for_scene
@@ -16,6 +17,7 @@ from warpvdw.sweep.config import SweepConfig
 from warpvdw.sweep.resources import (
     device_bytes_per_particle,
     estimated_seconds,
+    list_entries_per_particle,
     replica_bytes,
 )
 
@@ -94,7 +96,8 @@ def default_batch_size(params, device: str, free_memory: int | None = None) -> i
 
     CPU: `CPU_BATCH_REPLICAS` (for several worker processes see `cpu_batch_size`). CUDA:
     about `GPU_TARGET_PARTICLES` particles per batch, capped so the batch uses at most half
-    the free device memory (`device_bytes_per_particle` each).
+    the free device memory (`device_bytes_per_particle` each) and its neighbour list fits its
+    32-bit index (`warpvdw.engine.neighbour_list.MAX_ENTRIES`).
 
     Args:
         params: `SceneParameters` (n_particles, precision).
@@ -115,7 +118,8 @@ def default_batch_size(params, device: str, free_memory: int | None = None) -> i
     if free_memory:
         per = device_bytes_per_particle(params) * n
         size = min(size, max(1, int(0.5 * free_memory // per)))
-    return size
+    # the whole neighbour list within its 32-bit index (neighbour_list.MAX_ENTRIES)
+    return min(size, max(1, MAX_ENTRIES // (list_entries_per_particle(params) * n)))
 
 
 def cpu_batch_size(cfg: SweepConfig, n_workers: int) -> int:

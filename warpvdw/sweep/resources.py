@@ -31,16 +31,22 @@ def host_memory() -> int:
         return 0
 
 
+def list_entries_per_particle(params) -> int:
+    """Neighbour-list entries a particle of ``params`` (`SceneParameters`) gets at most
+    (`warpvdw.engine.neighbour_list.list_capacity` at the largest support of any effect set:
+    an upper bound)."""
+    physics = params.physics()
+    radius = max(physics.h, physics.H) * (physics.h_max_factor if physics.adaptive_h else 1.0)
+    return list_capacity(physics, radius, params.mass, params.mean_density / params.mass,
+                         physics.dim)
+
+
 def device_bytes_per_particle(params) -> int:
     """Device bytes a particle of ``params`` (`SceneParameters`) takes: `BYTES_PER_PARTICLE`
     plus, as if it were on, the neighbour list (4 bytes an entry,
-    `warpvdw.engine.neighbour_list.list_capacity` entries; at most the largest support of any
-    effect set, so an upper bound)."""
-    physics = params.physics()
-    radius = max(physics.h, physics.H) * (physics.h_max_factor if physics.adaptive_h else 1.0)
-    capacity = list_capacity(physics, radius, params.mass, params.mean_density / params.mass,
-                             physics.dim)
-    return BYTES_PER_PARTICLE.get(params.precision, 2048) + 4 * (capacity + 1)
+    `list_entries_per_particle`)."""
+    list_bytes = 4 * (list_entries_per_particle(params) + 1)
+    return BYTES_PER_PARTICLE.get(params.precision, 2048) + list_bytes
 
 
 def replica_bytes(params) -> tuple[int, int]:
