@@ -4,7 +4,8 @@ side by side in one call on one machine: wall seconds of each, and the speed-up.
     python benchmarks/cpu_workers.py sweeps/quick.yaml [--repeats 1]
 
 Each run starts in a fresh directory (nothing to resume); the order alternates between
-repeats. Prints the command, the machine's cores and CPU model, and a table.
+repeats. With --repeats > 1 it also prints the ratio of each repeat's back-to-back pair and
+their median (runs on a shared virtual machine vary by about 10 %). Prints the command, the machine's cores and CPU model, and a table.
 """
 
 import argparse
@@ -15,6 +16,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 def _cpu_model() -> str:
@@ -51,6 +54,10 @@ def main(argv=None) -> int:
     for workers, t in times.items():
         print(f"{workers:<12}{' '.join(f'{x:.1f}' for x in t):<28}{min(t):>8.1f}")
     print(f"speed-up (best 1 / best auto): {min(times['1']) / min(times['auto']):.2f}x")
+    if args.repeats > 1:   # each repeat runs the two back to back: the pairs share the machine's state
+        pairs = sorted(a / b for a, b in zip(times["1"], times["auto"]))
+        print(f"speed-up of each back-to-back pair: {' '.join(f'{r:.2f}x' for r in pairs)}; "
+              f"median {float(np.median(pairs)):.2f}x")
     return 0
 
 
