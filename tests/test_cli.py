@@ -88,3 +88,18 @@ def test_log_levels_v_and_q(tmp_path, capsys):
                      "--workers", "1"]) == 0
         err = capsys.readouterr().err
     assert "warning" not in err and "finished" not in err
+
+
+def test_every_option_has_help_text():
+    """`warpvdw CMD --help` explains every argument of every command (issue 14)."""
+    import argparse
+
+    from warpvdw.cli import FORWARDED, build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    missing = [f"{name} {action.dest}" for name, parser in sub.choices.items()
+               if name not in FORWARDED for action in parser._actions
+               if not action.help and not isinstance(action, argparse._HelpAction)]
+    assert not missing
+    scene = sub.choices["scene"].format_help()
+    assert "quench, slab, droplet, bubble" in scene and "conductivity" in scene

@@ -268,22 +268,27 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("theory", help="exact van der Waals critical point, spinodal and coexistence")
-    p.add_argument("--temperature", "-T", type=float, nargs="+", required=True)
-    p.add_argument("--a", type=float, default=2.0)
-    p.add_argument("--b", type=float, default=0.5)
-    p.add_argument("--kb", type=float, default=1.0)
+    p.add_argument("--temperature", "-T", type=float, nargs="+", required=True,
+                   help="temperatures (reduced, energy / k_b)")
+    p.add_argument("--a", type=float, default=2.0, help="attraction a (default 2)")
+    p.add_argument("--b", type=float, default=0.5, help="co-volume b (default 0.5)")
+    p.add_argument("--kb", type=float, default=1.0, help="Boltzmann constant k_b (default 1)")
     p.set_defaults(func=cmd_theory)
 
     def device_arg(q):
         q.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: CUDA if present)")
 
+    from warpvdw.scenes.parameters import SCENES, SceneParameters
+
     p = sub.add_parser("scene", help="run one scene with R replicas")
-    p.add_argument("name")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--replicas", type=int, default=1)
-    p.add_argument("--out", default="out")
+    p.add_argument("name", help=f"the scene: {', '.join(SCENES)}")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a scene parameter, repeatable; the keys: "
+                        + ", ".join(f.name for f in dataclasses.fields(SceneParameters)))
+    p.add_argument("--replicas", type=int, default=1, help="replicas (default 1)")
+    p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--render", action="store_true", help="also write PNG pictures")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     device_arg(p)
     p.set_defaults(func=cmd_scene)
 
@@ -291,13 +296,14 @@ def build_parser() -> argparse.ArgumentParser:
                 "'temperatures=[0.8, 0.9]'), scene.<field> (scene.mass=0.5) or cluster.<key> "
                 "(cluster.jobs=4, cluster.walltime=12:00:00); repeatable. "
                 "The scene fields are those of `warpvdw scene --set`")
+    sweep_help = "the sweep file (YAML; `warpvdw examples` lists the shipped ones)"
     p = sub.add_parser("validate", help="check a sweep file, run nothing")
-    p.add_argument("sweep")
+    p.add_argument("sweep", help=sweep_help)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=set_help)
     p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser("run", help="run a sweep (resumable)")
-    p.add_argument("sweep")
+    p.add_argument("sweep", help=sweep_help)
     p.add_argument("--out", help="the sweep directory (required unless --dry-run)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help=set_help + "; a resumed run must give the same")
@@ -308,7 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local Dask worker processes; auto (default): one per CPU core on the "
                         "CPU, the batches cut so each core has one; one process on a GPU; "
                         "1: in turn, in this process")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bars (-q before the "
+                   "command: fewer log messages)")
     device_arg(p)
     p.set_defaults(func=cmd_run)
 
@@ -318,17 +325,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="copy into DIR (files already there are kept)")
     p.set_defaults(func=cmd_examples)
 
+    dir_help = "a sweep directory (warpvdw run --out)"
     p = sub.add_parser("status", help="finished, failed and pending batches of a sweep directory")
-    p.add_argument("dir")
+    p.add_argument("dir", help=dir_help)
     p.set_defaults(func=cmd_status)
 
     p = sub.add_parser("analyze", help="coexistence tables, critical point and figures of a sweep")
-    p.add_argument("dir")
-    p.add_argument("--out", required=True)
+    p.add_argument("dir", help=dir_help)
+    p.add_argument("--out", required=True, help="the report directory (tables, figures, report.md)")
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("consolidate", help="every batch of a sweep directory in one netCDF file")
-    p.add_argument("dir")
+    p.add_argument("dir", help=dir_help)
     p.add_argument("--out", required=True, help="the netCDF file to write (replaced atomically)")
     p.set_defaults(func=cmd_consolidate)
 
