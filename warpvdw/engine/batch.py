@@ -194,10 +194,15 @@ class Batch:
         if temperature is not None:
             self.set_temperature(temperature)
         else:
-            uu = np.asarray(internal_energy, dtype=float)
-            if uu.shape != (R, N):
-                raise ValueError(f"internal_energy: expected shape {(R, N)}, got {uu.shape}")
-            self.u.assign(arr(uu.reshape(n), scalar))
+            self._set_internal_energy(internal_energy)
+
+    def _set_internal_energy(self, internal_energy) -> None:
+        """u from an (R, N) array."""
+        R, N = self.n_replicas, self.n_per_replica
+        uu = np.asarray(internal_energy, dtype=float)
+        if uu.shape != (R, N):
+            raise ValueError(f"internal_energy: expected shape {(R, N)}, got {uu.shape}")
+        self.u.assign(wp.array(uu.reshape(R * N), dtype=self.scalar, device=self.device))
 
     def _allocate_rate_fields(self, n: int, R: int, scalar, k) -> None:
         """The fields of a rate evaluation, (n,) each; a term's own fields have length 1 while
