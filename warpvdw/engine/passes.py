@@ -258,25 +258,26 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
     return stress
 
 
-def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces: bool = True,
-                listed: bool = False):
-    """Pass 3: every term adds its pair contribution to dv/dt and du/dt, in a fixed order
-    (over the density pass's neighbour list when ``listed``)."""
-    vec, stress_t = t.vec, t.stress_t
+@functools.lru_cache(maxsize=None)
+def pair_forces(effects: Effects, dim: int, scalar, cohesion_pairs: bool, heat: bool):
+    """``force_pair(acc, du, phi, i, j, xi, vi, A_hi, A_Hi, x, v, mass, box, h0, H0, hs, rho,
+    temperature, sound_speed, stress_h, stress_H, alpha, beta, conductivity, core_strength,
+    core_radius) -> (acc, du, phi)``: one neighbour j != i of i, every active term's pair
+    contribution to dv_i/dt (acc), du_i/dt and the core energy, in the fixed order
+    (repulsion, artificial viscosity, conduction, cohesion, core). ``cohesion_pairs``: add the
+    cohesive pair force (off where the density pass sums it); ``heat``: add the conduction
+    pair. The force pass and the virial (`warpvdw.engine.virial`) both call it."""
+    vec = wp.types.vector(dim, scalar)
+    stress_t = wp.types.matrix((dim, dim), scalar) if effects.tensor_stress else scalar
     _, kernel_f = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
-    neighbours = query_function(mode)
     pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
     repulsion_pair = repulsion.funcs(dim, scalar, stress_t, effects.tensor_stress)[3]
     cohesion_pair = cohesion.funcs(dim, scalar, stress_t, effects.tensor_stress)["pair"]
     av_pair = artificial_viscosity.funcs(dim, scalar)
     heat_pair = conduction.funcs(dim, scalar)
     core_pair = anti_clumping.funcs(dim, scalar)
-    fused = effects.cohesion_in_density_pass
-    cohesion_tensor = effects.cohesion and effects.tensor_stress
-    with_av, with_heat, with_core = (effects.artificial_viscosity,
-                                     effects.conduction and heat_in_forces, effects.anti_clumping)
-    zero = scalar(0.0)
+    with_av, with_core = effects.artificial_viscosity, effects.anti_clumping
 
     @wp.func
     def force_pair(acc: vec, du: scalar, phi: scalar, i: int, j: int, xi: vec, vi: vec,
@@ -287,7 +288,6 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
                    stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
                    alpha: scalar, beta: scalar, conductivity: scalar, core_strength: scalar,
                    core_radius: scalar):
-        """One neighbour j != i: each active term's pair contribution, in the fixed order."""
         d = min_image(xi - x[j], box)
         rr = wp.dot(d, d)
         h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
@@ -301,16 +301,32 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
             if wp.static(with_av):
                 acc, du = av_pair(acc, du, m_j, vij, d, rr, h_ij, sound_speed[i],
                                   sound_speed[j], rho[i], rho[j], alpha, beta, grad_w)
-            if wp.static(with_heat):
+            if wp.static(heat):
                 du = heat_pair(du, m_j, rho[i], rho[j], conductivity, temperature[i],
                                temperature[j], f_h)
-        if wp.static(cohesion_tensor):
+        if wp.static(cohesion_pairs):
             if rr < H_ij * H_ij:
                 acc, du = cohesion_pair(acc, du, m_j, A_Hi + stress_H[j], vij,
                                         -kernel_f(dist, H_ij) * d)
         if wp.static(with_core):
             acc, phi = core_pair(acc, phi, rr, d, mass[i], core_strength, core_radius)
         return acc, du, phi
+
+    return force_pair
+
+
+def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces: bool = True,
+                listed: bool = False):
+    """Pass 3: every term adds its pair contribution to dv/dt and du/dt, in a fixed order
+    (over the density pass's neighbour list when ``listed``)."""
+    vec, stress_t = t.vec, t.stress_t
+    neighbours = query_function(mode)
+    fused = effects.cohesion_in_density_pass
+    cohesion_tensor = effects.cohesion and effects.tensor_stress
+    with_core = effects.anti_clumping
+    force_pair = pair_forces(effects, dim, scalar, cohesion_tensor,
+                             effects.conduction and heat_in_forces)
+    zero = scalar(0.0)
 
     @wp.kernel(enable_backward=False, module="unique")
     def forces(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,

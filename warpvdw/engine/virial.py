@@ -1,5 +1,5 @@
-"""The per-particle virial pressure tensor of the discrete equations, composed from the same
-term functions as the force pass (`warpvdw.engine.passes`), so no pair force is written twice.
+"""The per-particle virial pressure tensor of the discrete equations, from the force pass's own
+pair function (`warpvdw.engine.passes.pair_forces`), so no pair force is written twice.
 
 For every particle i (one thread), with f_ij the force on i from j of `docs/equations.md`
 (pass 3: both kernels' stresses, artificial viscosity, the core; f_ji = -f_ij),
@@ -18,16 +18,9 @@ import functools
 import numpy as np
 import warp as wp
 
-from warpvdw.engine.kernels import lucy
 from warpvdw.engine.neighbours import periodic_functions, query_function
+from warpvdw.engine.passes import pair_forces
 from warpvdw.engine.physics import Effects
-from warpvdw.engine.terms import (
-    adaptive_h,
-    anti_clumping,
-    artificial_viscosity,
-    cohesion,
-    repulsion,
-)
 
 __all__ = ["particle_virials", "virial_kernel"]
 
@@ -39,16 +32,12 @@ def virial_kernel(effects: Effects, dim: int, scalar, mode: str):
     vec = wp.types.vector(dim, scalar)
     mat = wp.types.matrix((dim, dim), scalar)
     stress_t = mat if effects.tensor_stress else scalar
-    _, kernel_f = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
     neighbours = query_function(mode)
-    pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
-    repulsion_pair = repulsion.funcs(dim, scalar, stress_t, effects.tensor_stress)[3]
-    cohesion_pair = cohesion.funcs(dim, scalar, stress_t, effects.tensor_stress)["pair"]
-    av_pair = artificial_viscosity.funcs(dim, scalar)
-    core_pair = anti_clumping.funcs(dim, scalar)
-    with_cohesion, with_av, with_core = (effects.cohesion, effects.artificial_viscosity,
-                                         effects.anti_clumping)
+    # the force pass's pair function, with every pair force (the cohesion too, wherever the
+    # force pass leaves it to the density pass) and no heat
+    force_pair = pair_forces(effects, dim, scalar, effects.cohesion, False)
+    with_cohesion = effects.cohesion
     zero = scalar(0.0)
     quarter = scalar(0.25)
 
@@ -59,9 +48,9 @@ def virial_kernel(effects: Effects, dim: int, scalar, mode: str):
                mass: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar,
                hs: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
                sound_speed: wp.array(dtype=scalar), stress_h: wp.array(dtype=stress_t),
-               stress_H: wp.array(dtype=stress_t), alpha: scalar, beta: scalar,
-               core_strength: scalar, core_radius: scalar, kinetic: int,
-               w: wp.array(dtype=mat)):
+               stress_H: wp.array(dtype=stress_t), temperature: wp.array(dtype=scalar),
+               alpha: scalar, beta: scalar, core_strength: scalar, core_radius: scalar,
+               kinetic: int, w: wp.array(dtype=mat)):
         tid = wp.tid()
         i = wp.hash_grid_point_id(grid, tid)
         r = replica[i]
@@ -71,34 +60,19 @@ def virial_kernel(effects: Effects, dim: int, scalar, mode: str):
         vi = v[i]
         m_i = mass[i]
         A_hi = stress_h[i]
+        A_Hi = A_hi
         if wp.static(with_cohesion):
             A_Hi = stress_H[i]
         W = mat()
         for j in neighbours(grid, points[i], qr, r):
             if j == i:
                 continue
-            d = min_image(xi - x[j], box)
-            rr = wp.dot(d, d)
-            h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
-            dist = wp.sqrt(rr)
-            m_j = mass[j]
-            vij = vi - v[j]
-            acc = vec()          # this pair's f_ij / m_i
-            du = zero            # the pair functions' work, unused here
-            phi = zero
-            if rr < h_ij * h_ij:
-                grad_w = -kernel_f(dist, h_ij) * d
-                acc, du = repulsion_pair(acc, du, m_j, A_hi + stress_h[j], vij, grad_w)
-                if wp.static(with_av):
-                    acc, du = av_pair(acc, du, m_j, vij, d, rr, h_ij, sound_speed[i],
-                                      sound_speed[j], rho[i], rho[j], alpha, beta, grad_w)
-            if wp.static(with_cohesion):
-                if rr < H_ij * H_ij:
-                    acc, du = cohesion_pair(acc, du, m_j, A_Hi + stress_H[j], vij,
-                                            -kernel_f(dist, H_ij) * d)
-            if wp.static(with_core):
-                acc, phi = core_pair(acc, phi, rr, d, m_i, core_strength, core_radius)
+            # this pair's f_ij / m_i (its work and core energy unused here)
+            acc, du, phi = force_pair(vec(), zero, zero, i, j, xi, vi, A_hi, A_Hi, x, v, mass,
+                                      box, h0, H0, hs, rho, temperature, sound_speed, stress_h,
+                                      stress_H, alpha, beta, zero, core_strength, core_radius)
             f = m_i * acc
+            d = min_image(xi - x[j], box)
             W += quarter * (wp.outer(d, f) + wp.outer(f, d))
         if kinetic != 0:
             W += m_i * wp.outer(vi, vi)
@@ -120,7 +94,8 @@ def particle_virials(batch, kinetic: bool = True) -> np.ndarray:
               inputs=[batch.grid.id, batch.grid.points, batch.grid.query_radius(batch.max_radius),
                       batch.x, batch.v, batch.replica, batch.status, batch.mass, batch.box_vec,
                       s(p.h), s(p.H), batch.hs, batch.rho, batch.sound_speed, batch.stress_h,
-                      batch.stress_H, s(p.alpha), s(p.beta), s(p.core_strength),
+                      batch.stress_H, batch.temperature, s(p.alpha), s(p.beta),
+                      s(p.core_strength),
                       s(p.core_radius), int(kinetic), out], device=batch.device)
     w = out.numpy().astype(float).reshape(R, N, d, d)
     w[~np.asarray(batch.running, bool)] = np.nan
