@@ -101,7 +101,7 @@ class Batch:
                  physics: Physics | None = None, effects: Effects | None = None,
                  integrator: str = "verlet", dt: float = 0.01, device: str | None = None,
                  precision: str = "float32", neighbour_mode: str = "auto",
-                 graph_capture: bool | None = None, neighbour_list: bool | None = None):
+                 graph_capture: bool | None = None, neighbour_list: bool = True):
         self.physics = physics = physics or Physics()
         pos = np.asarray(positions, dtype=float)
         if pos.ndim != 3 or pos.shape[2] != physics.dim:
@@ -139,7 +139,7 @@ class Batch:
         self.conduction_rate_bound: float | None = None
         #: a fixed RKL2 stage count (overrides the bound; `SceneParameters.conduction_stages`)
         self.conduction_stages_fixed: int | None = None
-        listed = True if neighbour_list is None else bool(neighbour_list)
+        listed = bool(neighbour_list)
         self.kernels = k = make_rate_kernels(self.effects, d, scalar, neighbour_mode,
                                              heat_in_forces=not self.split_conduction,
                                              listed=listed)

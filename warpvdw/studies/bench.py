@@ -38,12 +38,12 @@ EFFECT_SETS = {
 }
 
 #: --neighbour-lists choices: Batch(neighbour_list=...)
-NEIGHBOUR_LISTS = {"auto": None, "on": True, "off": False}
+NEIGHBOUR_LISTS = {"on": True, "off": False}
 
 
 def build_batch(n_replicas: int, n_particles: int, effect_set: str, integrator: str,
                 precision: str, device: str, neighbour_mode: str = "zplanes", dt: float = 0.02,
-                H_over_h: float = 2.0, mean_density: float = 0.6, neighbour_list: str = "auto"):
+                H_over_h: float = 2.0, mean_density: float = 0.6, neighbour_list: str = "on"):
     """A benchmark batch (see the module docstring); ``H_over_h`` and ``mean_density`` set the
     neighbour count (about pi H^2 rho within H in 2D); ``neighbour_list`` is one of
     `NEIGHBOUR_LISTS` (`Batch`'s ``neighbour_list``)."""
@@ -148,8 +148,8 @@ def main(argv=None) -> int:
     parser.add_argument("--precisions", nargs="+", choices=["float32", "float64"], default=["float32"])
     parser.add_argument("--neighbour-modes", nargs="+", choices=["groups", "zplanes"], default=["zplanes"])
     parser.add_argument("--neighbour-lists", nargs="+", choices=list(NEIGHBOUR_LISTS),
-                        default=["auto"], help="the density pass's neighbour list (auto: where a "
-                        "later pass searches the largest support); on off compares the two")
+                        default=["on"], help="the density pass's neighbour list (default on, as "
+                        "in a Batch); on off compares the two")
     parser.add_argument("--H-over-h", type=float, nargs="+", default=[2.0],
                         help="cohesive over repulsive support radius (neighbour count ~ (H/h)^2)")
     parser.add_argument("--mean-densities", type=float, nargs="+", default=[0.6],
