@@ -79,3 +79,20 @@ def test_box_too_small_is_rejected():
         NeighbourGrid(1, [9.0, 20.0], 5.0, 10, 2, wp.float32, device="cpu")
     with pytest.raises(ValueError, match="zplanes"):
         NeighbourGrid(1, [20.0, 20.0, 20.0], 5.0, 10, 3, wp.float32, mode="zplanes", device="cpu")
+
+
+def test_cell_width_benchmark_variants_give_the_grid_sums(capsys):
+    """benchmarks/gpu/cell_width.py times the HashGrid against a hand-written cell list of
+    cells H/k wide; its timings mean something only if every variant sums the same pairs.
+    In a box of 10.3 = 2.07 H a side there are fewer cells than the stencil is wide (2 of H,
+    4 of H/2, 6 of H/3), so every cell is visited once, across the periodic wrap."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "gpu" / "cell_width.py"
+    spec = importlib.util.spec_from_file_location("cell_width_benchmark", path)
+    cell_width = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cell_width)
+    assert cell_width.main(["--shape", "2x64", "--repeats", "1", "--mean-density", "0.6"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("max rel. diff") == 6 and "MISMATCH" not in out

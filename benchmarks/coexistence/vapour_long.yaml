@@ -1,5 +1,5 @@
 # vapour_long.yaml: sweeps/phase_diagram.yaml where its vapour was still relaxing
-# (T = 0.8-1.15), run 3.4x longer (t = 319 + 639 instead of 40 + 239), 3 replicas.
+# (T = 0.8-1.15), run 3.7x longer (t = 345 + 690 instead of 40 + 239), 3 replicas.
 # GPU-sized (estimated 8 min on one H200: warpvdw run ... --dry-run --device cuda).
 #
 #   warpvdw run benchmarks/coexistence/vapour_long.yaml --out runs/vapour_long --device cuda
@@ -30,11 +30,12 @@ temperatures: [0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15]
 M: [0.0, 1.0]               # M must not move the bulk densities: a check
 replicas: 3
 
-equilibration_steps: 8000   # t = 319 at the resolved step: the vapour relaxes slowly
-steps: 16000                # t = 639; the verdicts and averages use the last half
+equilibration_steps: 8000   # t = 345 at the resolved step: the vapour relaxes slowly
+steps: 16000                # t = 690; the verdicts and averages use the last half
 sample_every: 200           # 81 samples, 41 in the averaging window
 integrator: verlet
-dt: auto                    # 0.0399 for this grid (acoustic-limited)
+dt: auto                    # 0.0432 for this grid (conduction-limited; the
+                            # acoustic limit, 0.070 here, is set by the liquid of T >= 0.8)
 precision: float32
 checkpoint_every: 8         # samples between checkpoints (resume after a kill)
 

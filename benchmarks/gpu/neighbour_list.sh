@@ -10,3 +10,5 @@ python3 -m warpvdw bench --device cuda --shapes 256x4096 --effects full cohesion
   | grep -v "^Warp\|^Module" | tee "$OUT/bench_list.txt"
 python3 benchmarks/memory.py --device cuda --shape 64x4096 --effects full cohesion 2>&1 \
   | grep -v "^Warp\|^Module" | tee "$OUT/memory.txt"
+python3 benchmarks/gpu/cell_width.py --device cuda --shape 256x4096 --mean-density 0.6 9.2 2>&1 \
+  | grep -v "^Warp\|^Module" | tee "$OUT/cell_width.txt"
