@@ -5,12 +5,12 @@
 # checkpoints) if the machine killed it. Once the run has ended it is analysed and reports,
 # logs and batch files are packed into $OUT/runs/.
 #
-#   benchmarks/coexistence/background.sh WAIT_S NAME SWEEP.yaml
+#   benchmarks/coexistence/background.sh WAIT_S NAME SWEEP.yaml [--set KEY=VALUE ...]
 #
 # The code is copied once to /tmp/code, so later calls' copies of the tree do not change a
 # running sweep. Warp and the other wheels must be staged first (../shared/gpu/README.md).
 set -u
-wait_s=$1; name=$2; sweep=$3
+wait_s=$1; name=$2; sweep=$3; shift 3; overrides="$*"   # passed to warpvdw run
 export PYTHONPATH=/tmp/site:/tmp/code
 runs=/tmp/runs; rc_file=$runs/$name.rc; log=$runs/$name.log
 mkdir -p "$runs" "$OUT/runs"
@@ -19,7 +19,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader > 
 if [ ! -f "$rc_file" ] && ! pgrep -f "warpvdw run $sweep" > /dev/null; then
   echo "start $(date -u +%FT%TZ) $(date +%s.%N)" >> "$runs/$name.segments"
   setsid bash -c "cd /tmp/code && python3 -m warpvdw run $sweep --out $runs/$name --device cuda \
-    --quiet >> $log 2>&1; echo \$? > $rc_file; echo \"end \$(date -u +%FT%TZ) \$(date +%s.%N)\" \
+    --quiet $overrides >> $log 2>&1; echo \$? > $rc_file; echo \"end \$(date -u +%FT%TZ) \$(date +%s.%N)\" \
     >> $runs/$name.segments" < /dev/null > /dev/null 2>&1 &
 fi
 t0=$(date +%s)
