@@ -2,8 +2,8 @@
 # On the GPU machine: run a sweep in the background so that it outlives the device tool's
 # 10-minute call, and wait for it up to WAIT_S seconds. Call it again (same arguments) in the
 # next call: it finds the run still going, or restarts it (the run resumes from its
-# checkpoints) if the machine killed it. Once the run has ended it is analysed and reports,
-# logs and batch files are packed into $OUT/runs/.
+# checkpoints) if the machine killed it. Once the run has ended it is analysed. Every call
+# packs the finished batch files, the logs and the report (once there) into $OUT/runs/.
 #
 #   benchmarks/coexistence/background.sh WAIT_S NAME SWEEP.yaml [--set KEY=VALUE ...]
 #
@@ -32,6 +32,10 @@ if [ -f "$rc_file" ]; then
   (cd /tmp/code && python3 -m warpvdw analyze "$runs/$name" --out "$runs/$name/report") \
     > "$runs/$name.analyze.log" 2>&1
   grep -v "^[a-z_]*: /tmp" "$runs/$name.analyze.log" | tail -14
-  (cd "$runs" && tar czf "$OUT/runs/reports_logs.tar.gz" ./*.txt ./*.log ./*.segments \
-    ./*/report ./*/manifest.json && tar czf "$OUT/runs/batches.tar.gz" ./*/batches) 2>/dev/null
 fi
+# every call packs what there is (finished batches, logs, the report once analysed), so a run
+# that the device time cuts short still returns its finished batches
+(cd "$runs" && tar czf "$OUT/runs/reports_logs.tar.gz" --ignore-failed-read ./*.txt ./*.log \
+  ./*.segments ./*/report ./*/manifest.json ./*/index.csv && \
+  tar czf "$OUT/runs/batches.tar.gz" ./*/batches/*.nc) 2>/dev/null
+ls -l "$OUT/runs"
