@@ -669,3 +669,22 @@ def test_width_legend_keys_only_the_lines_drawn():
     ds, _ = make_sweep()
     texts = legend_texts(F.interface_width(A.interface_table(ds)).axes[0].get_legend())
     assert sum(not s.startswith("T = ") for s in texts) == 2
+
+
+def test_a_two_point_width_exponent_is_refused_with_its_reason():
+    """Two M values fix c and p of w = c M^p exactly, with no degree of freedom for an
+    uncertainty: the exponent is NaN, the status says why, and the figure draws no fit line
+    (the sqrt(M) theory line, one amplitude, is still drawn). Three M values are fitted."""
+    ds, _ = make_sweep(Ms=(1.0, 8.0), n_rep=8)
+    it = A.interface_table(ds)
+    assert np.all(np.isnan(it.width_exponent.values))
+    assert np.all(np.isnan(it.width_amplitude.values))
+    assert np.all(np.isfinite(it.width_amplitude_sqrt.values))
+    assert all(s.startswith("refused: the power law needs widths at >= 3 M, has 2 (M = 1, 8)")
+               for s in it.width_fit_status.values)
+    texts = legend_texts(F.interface_width(it).axes[0].get_legend())
+    assert not any("fit" in s for s in texts) and any("theory" in s for s in texts)
+    ds, _ = make_sweep(Ms=(1.0, 4.0, 8.0), n_rep=8)
+    it = A.interface_table(ds)
+    assert np.all(np.isfinite(it.width_exponent_err.values))
+    assert list(it.width_fit_status.values) == ["ok"] * ds.sizes["temperature"]

@@ -466,8 +466,8 @@ def _report_interface(itab, figs) -> list[str]:
         for T in itab["temperature"].values:
             r = itab.sel(temperature=T)
             rows.append([_fmt(T), _fmt(r.width_exponent, r.width_exponent_err),
-                         str(int(r.width_fit_n_M))])
-        L.append(_md_table(["T", "p", "n_M"], rows))
+                         str(int(r.width_fit_n_M)), str(r.width_fit_status.values)])
+        L.append(_md_table(["T", "p", "n_M", "fit"], rows))
         L.append("")
         rows = []
         for T in itab["temperature"].values:

@@ -641,20 +641,27 @@ def _pooled_width_exponent(pooled: list, exponents: np.ndarray, amplitudes: np.n
     return attrs
 
 
-def fit_interface_width(itable: xr.Dataset, min_points: int = 2) -> xr.Dataset:
+#: M values with a measured width a power-law exponent needs: two fix c and p exactly, with no
+#: degree of freedom left for an uncertainty, so a two-point "fit" is refused.
+MIN_WIDTH_FIT_POINTS = 3
+
+
+def fit_interface_width(itable: xr.Dataset, min_points: int = MIN_WIDTH_FIT_POINTS) -> xr.Dataset:
     """Fit the interface width to w = c M^p (square-gradient theory: p = 1/2).
 
     Parameters
     ----------
     itable : output of :func:`interface_table` (needs ``interface_width``, optionally
         ``interface_width_se``; dims temperature, M).
-    min_points : minimum number of M values with a finite width at a temperature.
+    min_points : M values with a finite width a temperature needs for the power-law fit
+        (`MIN_WIDTH_FIT_POINTS`, at least 3: one degree of freedom for the uncertainty).
 
     Returns
     -------
-    Dataset over temperature: ``width_exponent`` p and ``width_exponent_err`` (1 sigma,
-    NaN with only 2 points), ``width_amplitude`` c (+ ``_err``), ``width_amplitude_sqrt``
-    (the least-squares c of w = c sqrt(M), the theory line), ``width_fit_chi2_red`` and
+    Dataset over temperature: ``width_exponent`` p and ``width_exponent_err`` (1 sigma),
+    ``width_amplitude`` c (+ ``_err``), all NaN where the fit is refused, ``width_fit_status``
+    ("ok" or why it was refused), ``width_amplitude_sqrt`` (the least-squares c of
+    w = c sqrt(M), the theory line, from >= 2 M), ``width_fit_chi2_red`` and
     ``width_fit_n_M``.  Attributes: ``width_exponent_pooled`` (+ ``_err``), one exponent
     shared by all temperatures with a separate amplitude per temperature;
     ``width_exponent_theory`` = 0.5.  Fits use ``scipy.optimize.curve_fit`` weighted by the
@@ -671,17 +678,23 @@ def fit_interface_width(itable: xr.Dataset, min_points: int = 2) -> xr.Dataset:
     res = {k: np.full(nT, np.nan) for k in names}
     res["width_amplitude_sqrt"] = np.full(nT, np.nan)
     nM = np.zeros(nT, dtype="int32")
+    status = np.full(nT, "ok", dtype=object)
+    min_points = max(int(min_points), MIN_WIDTH_FIT_POINTS)
     pooled = []  # (temperature index, M, w, sigma)
     for i in range(nT):
         m = np.isfinite(W[i]) & (W[i] > 0) & np.isfinite(Mv) & (Mv > 0)
         nM[i] = int(m.sum())
-        if nM[i] < max(min_points, 1):
+        if nM[i] < min_points:
+            have = ", ".join(f"{x:g}" for x in Mv[m]) or "none"
+            status[i] = (f"refused: the power law needs widths at >= {min_points} M, "
+                         f"has {nM[i]} (M = {have})")
+        if nM[i] < 2:       # the theory line's one amplitude needs a degree of freedom too
             continue
         sig, weighted = _fill_sigma(SW[i][m], scale=W[i][m])
         wt = 1.0 / sig ** 2 if weighted else np.ones(nM[i])
         x = np.sqrt(Mv[m])
         res["width_amplitude_sqrt"][i] = np.sum(wt * x * W[i][m]) / np.sum(wt * x * x)
-        if nM[i] < 2:
+        if nM[i] < min_points:
             continue
         c, ce, p, pe, chi, _ = _powerlaw_fit(Mv[m], W[i][m], SW[i][m])
         res["width_amplitude"][i], res["width_amplitude_err"][i] = c, ce
@@ -708,6 +721,9 @@ def fit_interface_width(itable: xr.Dataset, min_points: int = 2) -> xr.Dataset:
                                      "reduced chi^2 of the power-law fit")
     out["width_fit_n_M"] = _set(xr.DataArray(nM, dims="temperature", coords={"temperature": T}), "1",
                                 "number of M values in the power-law fit")
+    out["width_fit_status"] = _set(xr.DataArray(status.astype(str), dims="temperature",
+                                                coords={"temperature": T}), None,
+                                   "ok, or why the power-law fit was refused")
     out.attrs = attrs
     return out
 

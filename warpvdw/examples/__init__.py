@@ -4,7 +4,7 @@ this folder): `warpvdw examples` lists them and copies them out.
 - ``quick.yaml``: the README's first run, a small slab sweep on the CPU (~40 s).
 - ``quench.yaml``: the paper's quench experiment on the CPU.
 - ``phase_diagram.yaml``: the production coexistence curve, GPU-sized.
-- ``gradient_M.yaml``: interface width against M, GPU-sized.
+- ``gradient_M.yaml``: interface width against M (28 min on a 2-core CPU; a GPU is better).
 
 Each file's header says what it is for, the device it is sized for and its measured time.
 """
