@@ -1,7 +1,7 @@
 """The example sweep files, shipped with the package (the repository's ``sweeps/`` is a link to
 this folder): `warpvdw examples` lists them and copies them out.
 
-- ``quick.yaml``: the README's first run, a small slab sweep on the CPU (~40 s).
+- ``quick.yaml``: the README's first run, a small slab sweep on the CPU (~22 s on 2 cores).
 - ``quench.yaml``: the paper's quench experiment on the CPU.
 - ``phase_diagram.yaml``: the production coexistence curve, GPU-sized.
 - ``gradient_M.yaml``: interface width against M (28 min on a 2-core CPU; a GPU is better).

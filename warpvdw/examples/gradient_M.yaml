@@ -22,7 +22,7 @@ description: slab interface width and surface tension vs M at T = 0.8
 scene:
   name: slab                # liquid slab between vapour, interfaces normal to x
   n_particles: 1600
-  mean_density: 0.6         # sets the box size: 103 x 25.8 here
+  mean_density: 0.6         # sets the box size (with aspect_ratio): 179 x 14.9 here
   aspect_ratio: 12.0        # long in x (179 x 14.9): the slab (72 long) keeps a flat bulk
                             # between interfaces of width up to ~ 10 (M = 21); every box
                             # length must be >= 2H
