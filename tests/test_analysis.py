@@ -684,6 +684,12 @@ def test_a_two_point_width_exponent_is_refused_with_its_reason():
                for s in it.width_fit_status.values)
     texts = legend_texts(F.interface_width(it).axes[0].get_legend())
     assert not any("fit" in s for s in texts) and any("theory" in s for s in texts)
+    # the pooled exponent (one p, an amplitude per temperature) has a degree of freedom from
+    # two temperatures of 2 M each, and is still fitted
+    assert ds.sizes["temperature"] >= 2 and np.isfinite(it.attrs["width_exponent_pooled_err"])
+    assert abs(it.attrs["width_exponent_pooled"] - 0.5) < 4 * it.attrs["width_exponent_pooled_err"]
+    with pytest.raises(ValueError, match="min_points: got 2"):
+        A.fit_interface_width(it, min_points=2)
     ds, _ = make_sweep(Ms=(1.0, 4.0, 8.0), n_rep=8)
     it = A.interface_table(ds)
     assert np.all(np.isfinite(it.width_exponent_err.values))

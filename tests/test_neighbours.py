@@ -85,7 +85,9 @@ def test_cell_width_benchmark_variants_give_the_grid_sums(capsys):
     """benchmarks/gpu/cell_width.py times the HashGrid against a hand-written cell list of
     cells H/k wide; its timings mean something only if every variant sums the same pairs.
     In a box of 10.3 = 2.07 H a side there are fewer cells than the stencil is wide (2 of H,
-    4 of H/2, 6 of H/3), so every cell is visited once, across the periodic wrap."""
+    4 of H/2, 6 of H/3), so every cell is visited once, across the periodic wrap; in one of
+    41 a side (8, 16, 24 cells) the stencil's centre and width matter; the replicas sit at
+    different offsets, so a search in another replica's cells changes the sums."""
     import importlib.util
     from pathlib import Path
 
@@ -93,6 +95,7 @@ def test_cell_width_benchmark_variants_give_the_grid_sums(capsys):
     spec = importlib.util.spec_from_file_location("cell_width_benchmark", path)
     cell_width = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(cell_width)
-    assert cell_width.main(["--shape", "2x64", "--repeats", "1", "--mean-density", "0.6"]) == 0
-    out = capsys.readouterr().out
-    assert out.count("max rel. diff") == 6 and "MISMATCH" not in out
+    for shape in ("2x64", "2x1024"):
+        assert cell_width.main(["--shape", shape, "--repeats", "1", "--mean-density", "0.6"]) == 0
+        out = capsys.readouterr().out
+        assert out.count("max rel. diff") == 5 and "MISMATCH" not in out

@@ -10,7 +10,8 @@
 # The code is copied once to /tmp/code, so later calls' copies of the tree do not change a
 # running sweep. Warp and the other wheels must be staged first (../shared/gpu/README.md).
 set -u
-wait_s=$1; name=$2; sweep=$3; shift 3; overrides="$*"   # passed to warpvdw run
+wait_s=$1; name=$2; sweep=$3; shift 3
+overrides=$(printf " %q" "$@")   # passed to warpvdw run, quoted for the inner shell
 export PYTHONPATH=/tmp/site:/tmp/code
 runs=/tmp/runs; rc_file=$runs/$name.rc; log=$runs/$name.log
 mkdir -p "$runs" "$OUT/runs"
@@ -35,7 +36,9 @@ if [ -f "$rc_file" ]; then
 fi
 # every call packs what there is (finished batches, logs, the report once analysed), so a run
 # that the device time cuts short still returns its finished batches
-(cd "$runs" && tar czf "$OUT/runs/reports_logs.tar.gz" --ignore-failed-read ./*.txt ./*.log \
-  ./*.segments ./*/report ./*/manifest.json ./*/index.csv && \
-  tar czf "$OUT/runs/batches.tar.gz" ./*/batches/*.nc) 2>/dev/null
+# (the log may grow while it is read: tar then exits 1, which must not skip the batches)
+(cd "$runs" && tar czf "$OUT/runs/reports_logs.tar.gz" --ignore-failed-read \
+  --warning=no-file-changed ./*.txt ./*.log ./*.segments ./*/report ./*/manifest.json \
+  ./*/index.csv; tar czf "$OUT/runs/batches.tar.gz" --ignore-failed-read ./*/batches/*.nc) \
+  2>/dev/null
 ls -l "$OUT/runs"

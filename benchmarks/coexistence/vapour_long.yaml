@@ -6,7 +6,7 @@
 #
 # Units are reduced: a = 2, b = 0.5, k_b = 1: T_c = 32/27 ~ 1.185, rho_c = 2/3.
 
-description: direct-coexistence slabs at T = 0.8-1.15 run 3.4x longer, M = 0 and 1
+description: direct-coexistence slabs at T = 0.8-1.15 run 3.7x longer, M = 0 and 1
 
 scene:
   name: slab

@@ -13,14 +13,16 @@ state (`warpvdw.studies.bench.build_batch`, cohesion set) over
   sort included, for k = 1, 2, 3,
 
 and, to see what storing the particles in cell order would buy, the HashGrid pass with the
-particles stored in a random order and in cell order (replica-major, then cell by cell) instead
-of the bench's lattice order (a fluid that has flowed for a while is between the two). It checks
-that every variant gives the same sums (to float32 rounding) and prints one line each:
+particles stored in cell order (replica-major, then cell by cell) instead of the bench's order
+(its lattice points are shuffled, so neighbours are scattered in memory as in a fluid that has
+flowed for a long time). Each replica's positions are shifted by its own offset, so a search
+that strays into another replica's cells changes the sums. It checks that every variant gives
+the same sums (to float32 rounding) and prints one line each:
 
     python benchmarks/gpu/cell_width.py --device cuda --shape 256x4096 --mean-density 0.6 9.2
 
-(--mean-density 0.6 is the bench state, 45 neighbours within H; 9.2 gives the ~720 neighbours of
-the production slab at m = 0.25, h = 3, H = 6.)
+(--mean-density 0.6 is the bench state, ~47 neighbours within H; 9.2 gives the ~720 neighbours
+of the production slab at m = 0.25, h = 3, H = 6.)
 """
 
 import argparse
@@ -124,15 +126,22 @@ def cell_order(batch, k: int = 1) -> np.ndarray:
     return np.argsort(key, kind="stable")
 
 
+def shift_replicas(batch) -> None:
+    """Move replica r by r x (0.37, 0.61) of the box (periodically): the bench builds every
+    replica from the same positions, which would hide a search across replicas."""
+    R, N = batch.n_replicas, batch.n_per_replica
+    x = batch.x.numpy().reshape(R, N, 2).astype(float)
+    x += np.arange(R)[:, None, None] * np.array([0.37, 0.61]) * batch.box
+    batch.set_state(positions=x)
+
+
 def variants(batch):
     """name -> (callable running one build + pass, output arrays in the batch's order)."""
     dev, n, p = batch.device, batch.n_total, batch.physics
     h, H = float(p.h), float(p.H)
     out = {}
     qr = batch.grid.query_radius(H)
-    orders = {"lattice": None,
-              "random": np.random.default_rng(1).permutation(n),
-              "cell": cell_order(batch)}
+    orders = {"bench": None, "cell": cell_order(batch)}
     for label, perm in orders.items():
         x, replica = batch.x, batch.replica
         if perm is not None:
@@ -165,7 +174,7 @@ def variants(batch):
             wp.launch(density_cell_list, n,
                       inputs=[order, start, batch.x, batch.replica, inv_width, nx, ny, k, sx, sy,
                               batch.box_vec, h, H, rho_k, rhobar_k], device=dev)
-        out[f"cell list {sx}x{sy} of H/{k}, lattice"] = (cell_list, rho_k, rhobar_k, None)
+        out[f"cell list {sx}x{sy} of H/{k}, bench order"] = (cell_list, rho_k, rhobar_k, None)
     return out
 
 
@@ -194,6 +203,7 @@ def main(argv=None) -> int:
     for density in args.mean_density:
         batch = build_batch(R, N, "cohesion", "verlet", "float32", args.device,
                             mean_density=density)
+        shift_replicas(batch)
         nbrs = np.pi * batch.physics.H ** 2 * density
         print(f"{R} x {N}, mean density {density:g} (~{nbrs:.0f} neighbours within H):")
         runs = variants(batch)

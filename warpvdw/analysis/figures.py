@@ -394,7 +394,8 @@ def interface_width(itable: xr.Dataset, *, path=None, ax=None, title: str | None
 
     Filled markers: replica means with standard errors, one colour per temperature;
     dashed: the fitted power law w = c M^p; dotted: the square-gradient theory
-    w = c sqrt(M) (amplitude least-squares fitted at each temperature; both need two M).
+    w = c sqrt(M) (amplitude least-squares fitted at each temperature from >= 2 M; the
+    power law needs >= 3 M, `warpvdw.analysis.tables.MIN_WIDTH_FIT_POINTS`).
     The legend lists the temperatures top to bottom as their points lie, then the keys of
     the lines drawn.  ``itable`` is
     :func:`warpvdw.analysis.interface_table`.

@@ -600,7 +600,8 @@ def _powerlaw_fit(M, w, sw):
 def _pooled_width_exponent(pooled: list, exponents: np.ndarray, amplitudes: np.ndarray) -> dict:
     """One exponent p shared by all temperatures, a separate amplitude each (weighted
     least squares): the ``width_exponent_pooled*`` attributes of `fit_interface_width`.
-    ``pooled``: (temperature index, M, w, sigma) per temperature with >= 2 points;
+    ``pooled``: (temperature index, M, w, sigma) per temperature with >= 2 points (refused,
+    NaN, unless they leave a degree of freedom: more points than amplitudes + 1);
     ``exponents``, ``amplitudes``: the per-temperature fits, the starting point."""
     attrs = {"width_exponent_theory": 0.5,
              "width_exponent_pooled": math.nan, "width_exponent_pooled_err": math.nan,
@@ -679,7 +680,9 @@ def fit_interface_width(itable: xr.Dataset, min_points: int = MIN_WIDTH_FIT_POIN
     res["width_amplitude_sqrt"] = np.full(nT, np.nan)
     nM = np.zeros(nT, dtype="int32")
     status = np.full(nT, "ok", dtype=object)
-    min_points = max(int(min_points), MIN_WIDTH_FIT_POINTS)
+    if int(min_points) < MIN_WIDTH_FIT_POINTS:
+        raise ValueError(f"min_points: got {min_points}; allowed: >= {MIN_WIDTH_FIT_POINTS} "
+                         "(two points leave the exponent no uncertainty)")
     pooled = []  # (temperature index, M, w, sigma)
     for i in range(nT):
         m = np.isfinite(W[i]) & (W[i] > 0) & np.isfinite(Mv) & (Mv > 0)
@@ -694,13 +697,15 @@ def fit_interface_width(itable: xr.Dataset, min_points: int = MIN_WIDTH_FIT_POIN
         wt = 1.0 / sig ** 2 if weighted else np.ones(nM[i])
         x = np.sqrt(Mv[m])
         res["width_amplitude_sqrt"][i] = np.sum(wt * x * W[i][m]) / np.sum(wt * x * x)
+        # the pooled fit (one p, an amplitude per temperature) keeps a degree of freedom from
+        # two temperatures of 2 M each; `_pooled_width_exponent` refuses it without one
+        pooled.append((i, Mv[m], W[i][m], SW[i][m]))
         if nM[i] < min_points:
             continue
         c, ce, p, pe, chi, _ = _powerlaw_fit(Mv[m], W[i][m], SW[i][m])
         res["width_amplitude"][i], res["width_amplitude_err"][i] = c, ce
         res["width_exponent"][i], res["width_exponent_err"][i] = p, pe
         res["width_fit_chi2_red"][i] = chi
-        pooled.append((i, Mv[m], W[i][m], SW[i][m]))
 
     attrs = _pooled_width_exponent(pooled, res["width_exponent"], res["width_amplitude"])
 
@@ -720,7 +725,7 @@ def fit_interface_width(itable: xr.Dataset, min_points: int = MIN_WIDTH_FIT_POIN
     out["width_fit_chi2_red"] = _set(xr.DataArray(res["width_fit_chi2_red"], dims="temperature", coords={"temperature": T}), "1",
                                      "reduced chi^2 of the power-law fit")
     out["width_fit_n_M"] = _set(xr.DataArray(nM, dims="temperature", coords={"temperature": T}), "1",
-                                "number of M values in the power-law fit")
+                                "M values with a finite width (the power-law fit needs >= 3)")
     out["width_fit_status"] = _set(xr.DataArray(status.astype(str), dims="temperature",
                                                 coords={"temperature": T}), None,
                                    "ok, or why the power-law fit was refused")

@@ -23,9 +23,9 @@ scene:
   name: slab                # liquid slab between vapour, interfaces normal to x
   n_particles: 1600
   mean_density: 0.6         # sets the box size (with aspect_ratio): 179 x 14.9 here
-  aspect_ratio: 12.0        # long in x (179 x 14.9): the slab (72 long) keeps a flat bulk
-                            # between interfaces of width up to ~ 10 (M = 21); every box
-                            # length must be >= 2H
+  aspect_ratio: 12.0        # long in x (179 x 14.9): a 72-long slab, flat inside at M = 1
+                            # and 8 (at 4.0 it was not at M = 8); every box length
+                            # must be >= 2H
   slab_fraction: 0.4        # share of the box length filled by liquid at the start
   h: 2.5
   H: 5.0
