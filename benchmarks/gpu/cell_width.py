@@ -117,13 +117,27 @@ def density_cell_list(order: wp.array(dtype=wp.int32), start: wp.array(dtype=wp.
     rhobar[i] = t
 
 
-def cell_order(batch, k: int = 1) -> np.ndarray:
-    """(n,) storage order by replica, then cell (cells H / k wide, row-major)."""
-    x = batch.x.numpy()
+def cell_grid(batch, k: int):
+    """(nx, ny, inv_width): the cells of a replica, at least H / k wide along each axis."""
     cells = np.floor(batch.box / (batch.physics.H / k) + 1e-9).astype(int)
-    c = np.minimum((x * (cells / batch.box)).astype(int), cells - 1)
-    key = (batch.replica.numpy().astype(np.int64) * cells[1] + c[:, 1]) * cells[0] + c[:, 0]
-    return np.argsort(key, kind="stable")
+    return int(cells[0]), int(cells[1]), vec(*(cells / batch.box))
+
+
+def sort_by_cell(x, replica, nx: int, ny: int, inv_width, keys, order) -> None:
+    """Write the particles' replica-major cell keys, sorted, into ``keys`` and their indices in
+    that order into ``order`` ((2n,) int32 each: the radix sort's scratch is the second half)."""
+    n = x.shape[0]
+    wp.launch(cell_keys, n, inputs=[x, replica, inv_width, nx, ny, keys, order], device=x.device)
+    wp.utils.radix_sort_pairs(keys, order, n)
+
+
+def cell_order(batch) -> np.ndarray:
+    """(n,) storage order by replica, then cell (cells H wide, row-major)."""
+    n, dev = batch.n_total, batch.device
+    keys = wp.zeros(2 * n, dtype=wp.int32, device=dev)
+    order = wp.zeros(2 * n, dtype=wp.int32, device=dev)
+    sort_by_cell(batch.x, batch.replica, *cell_grid(batch, 1), keys, order)
+    return order.numpy()[:n].copy()
 
 
 def shift_replicas(batch) -> None:
@@ -155,10 +169,8 @@ def variants(batch):
                                                     batch.box_vec, h, H, rho, rhobar], device=dev)
         out[f"HashGrid 3x3 of H, {label} order"] = (hash_grid, rho, rhobar, perm)
     for k in (1, 2, 3):
-        cells = np.floor(batch.box / (H / k) + 1e-9).astype(int)
-        nx, ny = int(cells[0]), int(cells[1])
+        nx, ny, inv_width = cell_grid(batch, k)
         n_cells = batch.n_replicas * nx * ny
-        inv_width = vec(*(cells / batch.box))
         sx, sy = min(2 * k + 1, nx), min(2 * k + 1, ny)
         keys = wp.zeros(2 * n, dtype=wp.int32, device=dev)
         order = wp.zeros(2 * n, dtype=wp.int32, device=dev)
@@ -167,9 +179,7 @@ def variants(batch):
 
         def cell_list(k=k, nx=nx, ny=ny, n_cells=n_cells, inv_width=inv_width, sx=sx, sy=sy,
                       keys=keys, order=order, start=start, rho_k=rho_k, rhobar_k=rhobar_k):
-            wp.launch(cell_keys, n, inputs=[batch.x, batch.replica, inv_width, nx, ny, keys,
-                                            order], device=dev)
-            wp.utils.radix_sort_pairs(keys, order, n)
+            sort_by_cell(batch.x, batch.replica, nx, ny, inv_width, keys, order)
             wp.launch(cell_starts, n, inputs=[keys, n, n_cells, start], device=dev)
             wp.launch(density_cell_list, n,
                       inputs=[order, start, batch.x, batch.replica, inv_width, nx, ny, k, sx, sy,
