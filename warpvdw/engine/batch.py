@@ -21,6 +21,7 @@ import functools
 import numpy as np
 import warp as wp
 
+from warpvdw.engine.cell_order import CellOrder, permute
 from warpvdw.engine.conduction_split import ConductionSplit
 from warpvdw.engine.device import resolve_device
 from warpvdw.engine.health import health_kernel
@@ -35,6 +36,12 @@ from warpvdw.engine.terms.thermostat import thermostat_kernels
 from warpvdw.engine.timestep import conduction_rate_bound
 
 PRECISIONS = {"float32": wp.float32, "float64": wp.float64}
+#: the per-particle arrays a cell-order sort permutes: the state, each particle's original
+#: index, and the fields of the latest rate evaluation that a step may read before it
+#: evaluates them again (a field of an effect that is off has length 1 and is left alone)
+PARTICLE_ARRAYS = ("x", "v", "u", "mass", "particle_id", "rho", "rhobar", "temperature",
+                   "sound_speed", "stress_h", "stress_H", "velocity_gradient", "grad_rhobar",
+                   "lap_rhobar", "core_energy", "hs", "dvdt", "dudt")
 _INT_MAX = np.iinfo(np.int32).max
 
 
@@ -89,6 +96,10 @@ class Batch:
         neighbour_list: the density pass lists each particle's neighbours for the later passes
             (`warpvdw.engine.neighbour_list`; default on). The trajectory is the same either
             way.
+        cell_order_every: sort each replica's particles into cell order every this many steps
+            (`warpvdw.engine.cell_order`; 0, the default: never). Only the order of the sums
+            changes; `state`, `evaluate_rates` and `particle_array` give the particles in their
+            original order.
 
     With ``physics.conduction_scheme == "sts"`` the integrator is wrapped in two
     super-time-stepped conduction half steps (`warpvdw.engine.conduction_split`);
@@ -101,7 +112,8 @@ class Batch:
                  physics: Physics | None = None, effects: Effects | None = None,
                  integrator: str = "verlet", dt: float = 0.01, device: str | None = None,
                  precision: str = "float32", neighbour_mode: str = "auto",
-                 graph_capture: bool | None = None, neighbour_list: bool = True):
+                 graph_capture: bool | None = None, neighbour_list: bool = True,
+                 cell_order_every: int = 0):
         self.physics = physics = physics or Physics()
         pos = np.asarray(positions, dtype=float)
         if pos.ndim != 3 or pos.shape[2] != physics.dim:
@@ -115,6 +127,10 @@ class Batch:
         if self.box.shape != (d,) or not np.all(self.box > 0):
             raise ValueError(f"box: expected {d} lengths > 0, got {np.asarray(box).tolist()}")
         _check_settings(precision, integrator, dt, internal_energy, temperature)
+        if isinstance(cell_order_every, bool) or int(cell_order_every) != cell_order_every \
+                or cell_order_every < 0:
+            raise ValueError(f"cell_order_every: got {cell_order_every!r}; allowed: an integer >= 0")
+        self.cell_order_every = int(cell_order_every)
         self.target_temperature = _as_replica_array("target_temperature", target_temperature, R, 0.0, True)
         self.gradient_coefficient = _as_replica_array("gradient_coefficient", gradient_coefficient, R, 0.0, False)
         self.effects = effects or Effects.from_physics(physics, self.gradient_coefficient)
@@ -166,6 +182,10 @@ class Batch:
         self.u = wp.zeros(n, dtype=scalar, device=dev)
         self.mass = arr(np.ascontiguousarray(m).reshape(n), scalar)
         self.replica = arr(np.repeat(np.arange(R, dtype=np.int32), N), wp.int32)
+        #: (R N,) each stored particle's original index (`warpvdw.engine.cell_order`)
+        self.particle_id = arr(np.arange(n, dtype=np.int32), wp.int32)
+        self._cell_order: CellOrder | None = None   # made at the first sort
+        self._permute_scratch: dict = {}
         self.status = wp.zeros(R, dtype=wp.int32, device=dev)
         self.failed_step = arr(np.full(R, _INT_MAX, dtype=np.int32), wp.int32)
         self._pending = wp.zeros(R, dtype=wp.int32, device=dev)
@@ -202,7 +222,7 @@ class Batch:
         uu = np.asarray(internal_energy, dtype=float)
         if uu.shape != (R, N):
             raise ValueError(f"internal_energy: expected shape {(R, N)}, got {uu.shape}")
-        self.u.assign(wp.array(uu.reshape(R * N), dtype=self.scalar, device=self.device))
+        self.u.assign(wp.array(self._to_storage(uu), dtype=self.scalar, device=self.device))
 
     def _allocate_rate_fields(self, n: int, R: int, scalar, k) -> None:
         """The fields of a rate evaluation, (n,) each; a term's own fields have length 1 while
@@ -304,22 +324,17 @@ class Batch:
         lap_rhobar (R, N), core_energy (R,) (the pair potential Phi of each replica)."""
         self.rates(self.x, self.v, self.u)
         self.integrator.invalidate()
-        R, N, d = self.n_replicas, self.n_per_replica, self.dim
-        out = {
-            "rho": self.rho.numpy().reshape(R, N).astype(float),
-            "rhobar": self.rhobar.numpy().reshape(R, N).astype(float),
-            "temperature": self.temperature.numpy().reshape(R, N).astype(float),
-            "sound_speed": self.sound_speed.numpy().reshape(R, N).astype(float),
-            "dvdt": self.dvdt.numpy().reshape(R, N, d).astype(float),
-            "dudt": self.dudt.numpy().reshape(R, N).astype(float),
-        }
-        out["h"] = (self.hs.numpy().reshape(R, N).astype(float) if self.effects.adaptive_h
-                    else np.full((R, N), self.physics.h))
+        read = self.particle_array
+        out = {"rho": read(self.rho), "rhobar": read(self.rhobar),
+               "temperature": read(self.temperature), "sound_speed": read(self.sound_speed),
+               "dvdt": read(self.dvdt), "dudt": read(self.dudt)}
+        out["h"] = (read(self.hs) if self.effects.adaptive_h
+                    else np.full((self.n_replicas, self.n_per_replica), self.physics.h))
         if self.effects.viscosity:
-            out["velocity_gradient"] = self.velocity_gradient.numpy().reshape(R, N, d, d).astype(float)
+            out["velocity_gradient"] = read(self.velocity_gradient)
         if self.effects.capillary:
-            out["grad_rhobar"] = self.grad_rhobar.numpy().reshape(R, N, d).astype(float)
-            out["lap_rhobar"] = self.lap_rhobar.numpy().reshape(R, N).astype(float)
+            out["grad_rhobar"] = read(self.grad_rhobar)
+            out["lap_rhobar"] = read(self.lap_rhobar)
         out["core_energy"] = self._core_energy()
         return out
 
@@ -333,9 +348,9 @@ class Batch:
         if not np.all(T > 0):
             raise ValueError("temperature: allowed: > 0")
         self.rates(self.x, self.v, self.u)
-        rhobar = self.rhobar.numpy().reshape(R, N).astype(float)
+        rhobar = self.particle_array(self.rhobar)
         u = self.physics.kb * T - (self.physics.a * rhobar if self.effects.cohesion else 0.0)
-        self.u.assign(wp.array(u.reshape(-1), dtype=self.scalar, device=self.device))
+        self.u.assign(wp.array(self._to_storage(u), dtype=self.scalar, device=self.device))
         self.integrator.invalidate()
 
     def set_target_temperature(self, target_temperature) -> None:
@@ -357,6 +372,8 @@ class Batch:
     def step(self, n_steps: int = 1, callback=None) -> None:
         """Advance ``n_steps`` steps of size ``dt``. ``callback(batch)`` runs after each step."""
         for _ in range(int(n_steps)):
+            if self.cell_order_every and self.step_count % self.cell_order_every == 0:
+                self.sort_by_cell()
             if self.graph_capture and self.integrator.rates_valid:
                 key = (self.dt, self.conduction_stages(self.dt) if self.split_conduction else 0)
                 if self._graph is None or self._graph_dt != key:
@@ -373,6 +390,34 @@ class Batch:
             self.time += self.dt
             if callback is not None:
                 callback(self)
+
+    def sort_by_cell(self) -> None:
+        """Store each replica's particles in cell order now (`warpvdw.engine.cell_order`)."""
+        if self._cell_order is None:
+            self._cell_order = CellOrder(self.n_replicas, self.grid.cells, self.grid.inv_cell,
+                                         self.n_total, self.dim, self.scalar, self.device)
+        self._permute(self._cell_order.sort(self.x, self.replica))
+
+    def permute_particles(self, order) -> None:
+        """Store the particles in the order ``order`` ((R N,) ints: the current storage index
+        of the particle to store in each slot; a permutation within each replica). What the
+        batch gives back (`state`, `particle_array`) does not change but for rounding."""
+        order = np.asarray(order)
+        n, N = self.n_total, self.n_per_replica
+        if order.shape != (n,) or not np.array_equal(np.sort(order), np.arange(n)) \
+                or not np.array_equal(order // N, np.arange(n) // N):
+            raise ValueError(f"order: got shape {order.shape}; allowed: a permutation of "
+                             f"0..{n - 1} within each replica's {N} slots")
+        self._permute(wp.array(order.astype(np.int32), dtype=wp.int32, device=self.device))
+
+    def _permute(self, order: wp.array) -> None:
+        """Apply ``order`` to the state and to the fields of the latest rate evaluation, and
+        rebuild the grid, so that the integrator's cached rates stay those of the state
+        (Verlet's are at the predicted velocities: evaluating them afresh would change the
+        trajectory)."""
+        arrays = [getattr(self, name) for name in PARTICLE_ARRAYS]
+        permute(order, [a for a in arrays if a.shape[0] == self.n_total], self._permute_scratch)
+        self.grid.build(self.x, self.replica)
 
     def _one_step(self) -> None:
         """Every launch of one step; no host synchronisation, so it can be captured as a graph."""
@@ -405,31 +450,40 @@ class Batch:
         """Current state as float64 NumPy arrays: positions, velocities (R, N, d);
         internal_energy, masses, density, cohesive_density, temperature (R, N) (the last three
         from the latest rate evaluation)."""
-        R, N, d = self.n_replicas, self.n_per_replica, self.dim
-        return {
-            "positions": self.x.numpy().reshape(R, N, d).astype(float),
-            "velocities": self.v.numpy().reshape(R, N, d).astype(float),
-            "internal_energy": self.u.numpy().reshape(R, N).astype(float),
-            "masses": self.mass.numpy().reshape(R, N).astype(float),
-            "density": self.rho.numpy().reshape(R, N).astype(float),
-            "cohesive_density": self.rhobar.numpy().reshape(R, N).astype(float),
-            "temperature": self.temperature.numpy().reshape(R, N).astype(float),
-        }
+        read = self.particle_array
+        return {"positions": read(self.x), "velocities": read(self.v),
+                "internal_energy": read(self.u), "masses": read(self.mass),
+                "density": read(self.rho), "cohesive_density": read(self.rhobar),
+                "temperature": read(self.temperature)}
+
+    def particle_array(self, a: wp.array) -> np.ndarray:
+        """A float64 host copy of the per-particle device array ``a`` ((R N,) of scalars,
+        vectors or matrices), shaped (R, N, ...), with the particles in their original order
+        (the order they were given in, whatever order they are stored in)."""
+        values = a.numpy().astype(float)
+        out = np.empty_like(values)
+        out[self.particle_id.numpy()] = values
+        return out.reshape((self.n_replicas, self.n_per_replica) + values.shape[1:])
+
+    def _to_storage(self, values) -> np.ndarray:
+        """(R N, ...) rows of an (R, N, ...) original-order array, in the storage order."""
+        values = np.asarray(values, dtype=float)
+        return values.reshape((self.n_total,) + values.shape[2:])[self.particle_id.numpy()]
 
     def set_state(self, positions=None, velocities=None, internal_energy=None) -> None:
-        """Overwrite parts of the state ((R, N, d) or (R, N) arrays)."""
-        n, d = self.n_total, self.dim
+        """Overwrite parts of the state ((R, N, d) or (R, N) arrays, original order)."""
+        d = self.dim
         if positions is not None:
-            pos = np.asarray(positions, float).reshape(n, d)
+            pos = self._to_storage(np.asarray(positions, float).reshape(-1, self.n_per_replica, d))
             with np.errstate(invalid="ignore"):
                 pos = pos - self.box * np.floor(pos / self.box)
             self.x.assign(wp.array(pos, dtype=self.vec, device=self.device))
         if velocities is not None:
-            self.v.assign(wp.array(np.asarray(velocities, float).reshape(n, d), dtype=self.vec,
-                                   device=self.device))
+            vel = np.asarray(velocities, float).reshape(-1, self.n_per_replica, d)
+            self.v.assign(wp.array(self._to_storage(vel), dtype=self.vec, device=self.device))
         if internal_energy is not None:
-            self.u.assign(wp.array(np.asarray(internal_energy, float).reshape(n), dtype=self.scalar,
-                                   device=self.device))
+            u = np.asarray(internal_energy, float).reshape(-1, self.n_per_replica)
+            self.u.assign(wp.array(self._to_storage(u), dtype=self.scalar, device=self.device))
         self.integrator.invalidate()
 
     def _core_energy(self) -> np.ndarray:

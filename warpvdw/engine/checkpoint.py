@@ -46,7 +46,7 @@ BATCH_ARRAYS = (
     "x", "v", "u", "mass", "status", "failed_step", "_pending", "thermostat_work", "_target",
     "_M", "_total_mass", "rho", "rhobar", "temperature", "sound_speed", "stress_h", "stress_H",
     "velocity_gradient", "grad_rhobar", "lap_rhobar", "core_energy", "hs", "_log_pilot",
-    "_log_mean", "dvdt", "dudt",
+    "_log_mean", "dvdt", "dudt", "particle_id",
 )
 
 
@@ -62,6 +62,7 @@ def _metadata(batch) -> dict:
         "dt": float(batch.dt),
         "precision": batch.precision,
         "neighbour_mode": batch.neighbour_mode,
+        "cell_order_every": int(batch.cell_order_every),
         "device": str(batch.device),
         "step_count": int(batch.step_count),
         "time": float(batch.time),
@@ -138,7 +139,8 @@ def load_checkpoint(path, device: str | None = None):
                       masses=arrays["mass"].astype(float).reshape(R, N), box=meta["box"],
                       target_temperature=targets, gradient_coefficient=Ms, physics=physics,
                       effects=effects, integrator=meta["integrator"], dt=dt, device=device,
-                      precision=meta["precision"], neighbour_mode=meta["neighbour_mode"])
+                      precision=meta["precision"], neighbour_mode=meta["neighbour_mode"],
+                      cell_order_every=meta.get("cell_order_every", 0))
     for name, value in arrays.items():
         target = getattr(batch, name, None)
         if target is None:

@@ -85,7 +85,7 @@ def particle_virials(batch, kinetic: bool = True) -> np.ndarray:
     """Per-particle virial tensors w_i (module docstring) of every replica, float64
     (R, N, d, d), in the batch's units of energy (pressure x area in 2D, x volume in 3D).
     Replicas that are not running get NaN. ``kinetic``: include m_i v_i v_i."""
-    R, N, d = batch.n_replicas, batch.n_per_replica, batch.dim
+    d = batch.dim
     k, p, s = batch.kernels, batch.physics, batch.scalar
     kernel = virial_kernel(batch.effects, d, s, batch.neighbour_mode)
     out = wp.zeros(batch.n_total, dtype=k.mat, device=batch.device)
@@ -97,6 +97,6 @@ def particle_virials(batch, kinetic: bool = True) -> np.ndarray:
                       batch.stress_H, batch.temperature, s(p.alpha), s(p.beta),
                       s(p.core_strength),
                       s(p.core_radius), int(kinetic), out], device=batch.device)
-    w = out.numpy().astype(float).reshape(R, N, d, d)
+    w = batch.particle_array(out)
     w[~np.asarray(batch.running, bool)] = np.nan
     return w

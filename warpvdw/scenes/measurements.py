@@ -416,15 +416,14 @@ def _batch_arrays(batch) -> dict:
     st = batch.state()
     out = dict(st)
     tensor = batch.effects.tensor_stress
-    sh = batch.stress_h.numpy().astype(float)
-    out["stress_h"] = sh.reshape((R, N, d, d) if tensor else (R, N))
+    read = batch.particle_array
+    out["stress_h"] = read(batch.stress_h).reshape((R, N, d, d) if tensor else (R, N))
     if batch.effects.cohesion:
-        sH = batch.stress_H.numpy().astype(float)
-        out["stress_H"] = sH.reshape((R, N, d, d) if tensor else (R, N))
+        out["stress_H"] = read(batch.stress_H).reshape((R, N, d, d) if tensor else (R, N))
     else:
         out["stress_H"] = np.zeros((R, N))
-    out["hs"] = batch.hs.numpy().astype(float).reshape(R, N) if batch.effects.adaptive_h else None
-    out["sound_speed"] = batch.sound_speed.numpy().astype(float).reshape(R, N)
+    out["hs"] = read(batch.hs) if batch.effects.adaptive_h else None
+    out["sound_speed"] = read(batch.sound_speed)
     running = np.asarray(batch.running, bool)
     finite = np.all(np.isfinite(st["positions"]), axis=(1, 2)) & np.all(np.isfinite(st["density"]), axis=1)
     out["ok"] = running & finite

@@ -67,6 +67,9 @@ class SceneParameters:
         integrator: "verlet" or "rk4"; dt: time step, or "auto" for the step chosen from the
             stability limits of every active effect (`warpvdw.timestep`); precision:
             "float32" or "float64".
+        cell_order_every: steps between sorts of each replica's particles into cell order, for
+            contiguous neighbour gathers (`warpvdw.engine.cell_order`; 0: never). The
+            trajectory is the same but for rounding.
         equilibration_steps: steps before sampling (for the quench: at initial_temperature).
         steps: production steps after equilibration.
         sample_every: steps between time-series samples.
@@ -108,6 +111,7 @@ class SceneParameters:
     integrator: str = "verlet"
     dt: float | Literal["auto"] = 0.05
     precision: str = "float32"
+    cell_order_every: int = 100
     equilibration_steps: int = 100
     steps: int = 2000
     sample_every: int = 50
@@ -254,6 +258,7 @@ def _check_ranges(v: dict, chk: _Checker, loc) -> dict:
         chk.number(loc("conduction_stages"), v["conduction_stages"], ge=2, integer=True,
                    allowed="an integer >= 2 or 'auto'")
     chk.number(loc("initial_temperature"), v["initial_temperature"], gt=0)
+    chk.number(loc("cell_order_every"), v["cell_order_every"], ge=0, integer=True)
     chk.number(loc("histogram_bins"), v["histogram_bins"], ge=2, integer=True)
     chk.number(loc("seed"), v["seed"], ge=0, lt=2**62, integer=True)
     chk.number(loc("slab_fraction"), v["slab_fraction"], gt=0, lt=1)

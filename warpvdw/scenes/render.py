@@ -519,9 +519,8 @@ class FrameRecorder:
         r = self.replica
         field = render_batch_density(batch, r, renderer=self._renderer)
         hist = device_density_histogram(batch.rho, batch.replica, batch.n_replicas, self.edges)[r]
-        N = batch.n_per_replica
-        T_i = batch.temperature.numpy()[r * N:(r + 1) * N].astype(float)
-        m_i = batch.mass.numpy()[r * N:(r + 1) * N].astype(float)
+        T_i = batch.particle_array(batch.temperature)[r]
+        m_i = batch.particle_array(batch.mass)[r]
         mean_T = float(np.sum(m_i * T_i) / np.sum(m_i))
         T = float(batch.target_temperature[r])
         self.out_dir.mkdir(parents=True, exist_ok=True)

@@ -6,7 +6,9 @@
         --precisions float32 float64
 
 Each row builds a batch of R replicas of N particles (a jittered lattice at mean density 0.6,
-T = 0.8, h = 2.5, H = 5, the quench state right after the quench), runs ``--warmup`` steps
+T = 0.8, h = 2.5, H = 5, the quench state right after the quench; its points stored in random
+order, as in a fluid that has flowed; ``--cell-orders 50`` sorts them every 50 steps, the first
+sort falling in the warm-up and one sort's cost printed apart), runs ``--warmup`` steps
 (kernel compilation, first grid build), then times ``--steps`` steps with the device
 synchronised before and after. It prints the command, the device and a table, and appends
 JSON lines to ``--out`` when given.
@@ -43,10 +45,11 @@ NEIGHBOUR_LISTS = {"on": True, "off": False}
 
 def build_batch(n_replicas: int, n_particles: int, effect_set: str, integrator: str,
                 precision: str, device: str, neighbour_mode: str = "zplanes", dt: float = 0.02,
-                H_over_h: float = 2.0, mean_density: float = 0.6, neighbour_list: str = "on"):
+                H_over_h: float = 2.0, mean_density: float = 0.6, neighbour_list: str = "on",
+                cell_order_every: int = 0):
     """A benchmark batch (see the module docstring); ``H_over_h`` and ``mean_density`` set the
     neighbour count (about pi H^2 rho within H in 2D); ``neighbour_list`` is one of
-    `NEIGHBOUR_LISTS` (`Batch`'s ``neighbour_list``)."""
+    `NEIGHBOUR_LISTS` (`Batch`'s ``neighbour_list``); ``cell_order_every`` is `Batch`'s."""
     eff_over, phys_over = EFFECT_SETS[effect_set]
     params = SceneParameters(n_particles=n_particles, mean_density=mean_density, aspect_ratio=1.0,
                              H=2.5 * H_over_h)
@@ -59,7 +62,7 @@ def build_batch(n_replicas: int, n_particles: int, effect_set: str, integrator: 
     return Batch(positions, None, temperature=0.8, box=box, target_temperature=0.8,
                  gradient_coefficient=1.0, physics=physics, effects=effects, integrator=integrator,
                  dt=dt, device=device, precision=precision, neighbour_mode=neighbour_mode,
-                 neighbour_list=NEIGHBOUR_LISTS[neighbour_list])
+                 neighbour_list=NEIGHBOUR_LISTS[neighbour_list], cell_order_every=cell_order_every)
 
 
 def time_batch(batch, steps: int, warmup: int) -> float:
@@ -118,6 +121,19 @@ def time_baseline(batch, steps: int = 2) -> float:
     return (time.perf_counter() - t0) / steps
 
 
+def time_sort(batch, repeats: int = 5) -> float:
+    """Seconds of one `Batch.sort_by_cell` (the sort, the permutation and the grid build)."""
+    import warp as wp
+
+    batch.sort_by_cell()
+    wp.synchronize_device(batch.device)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        batch.sort_by_cell()
+    wp.synchronize_device(batch.device)
+    return (time.perf_counter() - t0) / repeats
+
+
 def neighbour_count(batch) -> float:
     """Mean number of neighbours within H of a particle (replica 0)."""
     x = batch.x.numpy()[: batch.n_per_replica].astype(float)[:2048]
@@ -150,6 +166,10 @@ def main(argv=None) -> int:
     parser.add_argument("--neighbour-lists", nargs="+", choices=list(NEIGHBOUR_LISTS),
                         default=["on"], help="the density pass's neighbour list (default on, as "
                         "in a Batch); on off compares the two")
+    parser.add_argument("--cell-orders", type=int, nargs="+", default=[0],
+                        help="Batch's cell_order_every: sort the particles into cell order every "
+                        "this many steps (0: never, the bench's shuffled order; default 0); the "
+                        "table's sort column gives one sort's milliseconds")
     parser.add_argument("--H-over-h", type=float, nargs="+", default=[2.0],
                         help="cohesive over repulsive support radius (neighbour count ~ (H/h)^2)")
     parser.add_argument("--mean-densities", type=float, nargs="+", default=[0.6],
@@ -170,39 +190,45 @@ def main(argv=None) -> int:
     print(f"command: {cmd}")
     print(f"device:  {device_description(device)}")
     header = (f"{'R x N':>14} {'particles':>10} {'effects':>11} {'integ':>6} {'prec':>7} {'mode':>7} "
-              f"{'list':>4} {'H/h':>4} {'rho':>4} {'nbrs(H)':>7} {'ms/step':>9} "
-              f"{'particle-steps/s':>17}")
+              f"{'list':>4} {'sort':>4} {'H/h':>4} {'rho':>4} {'nbrs(H)':>7} {'ms/step':>9} "
+              f"{'particle-steps/s':>17} {'sort ms':>8}")
     print(header)
     rows = []
     import itertools
 
     import warp as wp
 
-    for (R, N), ratio, rho0, listed in itertools.product(args.shapes, args.H_over_h,
-                                                         args.mean_densities, args.neighbour_lists):
+    if any(k < 0 for k in args.cell_orders):
+        parser.error(f"--cell-orders: got {args.cell_orders}; allowed: integers >= 0")
+    for (R, N), ratio, rho0, listed, every in itertools.product(
+            args.shapes, args.H_over_h, args.mean_densities, args.neighbour_lists, args.cell_orders):
         for eff in args.effects:
             for integ in args.integrators:
                 for prec in args.precisions:
                     for mode in args.neighbour_modes:
                         batch = build_batch(R, N, eff, integ, prec, device, mode,
                                             H_over_h=ratio, mean_density=rho0,
-                                            neighbour_list=listed)
+                                            neighbour_list=listed, cell_order_every=every)
                         sec = time_batch(batch, args.steps, args.warmup)
+                        sort_sec = time_sort(batch) if every else float("nan")
                         nb = neighbour_count(batch) if N <= 65536 else float("nan")
                         row = dict(replicas=R, particles_per_replica=N, particles=R * N, effects=eff,
                                    integrator=integ, precision=prec, neighbour_mode=mode,
                                    H_over_h=ratio, mean_density=rho0,
-                                   neighbour_list=listed,
+                                   neighbour_list=listed, cell_order_every=every,
+                                   sort_seconds=sort_sec,
                                    list_capacity=batch.neighbour_list.capacity, neighbours_H=nb, seconds_per_step=sec,
                                    particle_steps_per_second=R * N / sec,
                                    device=device_description(device), command=cmd)
                         rows.append(row)
                         on = "on" if batch.neighbour_list.capacity else "off"
                         print(f"{R:>6} x {N:<7} {R * N:>10} {eff:>11} {integ:>6} {prec:>7} {mode:>7} "
-                              f"{on:>4} {ratio:>4.1f} {rho0:>4.2f} {nb:>7.1f} {1e3 * sec:>9.3f} "
-                              f"{R * N / sec:>17.3e}", flush=True)
+                              f"{on:>4} {every or 'off':>4} {ratio:>4.1f} {rho0:>4.2f} {nb:>7.1f} "
+                              f"{1e3 * sec:>9.3f} {R * N / sec:>17.3e} {1e3 * sort_sec:>8.3f}",
+                              flush=True)
                         if (args.baseline and integ == "verlet" and mode == args.neighbour_modes[0]
                                 and listed == args.neighbour_lists[0]
+                                and every == args.cell_orders[0]
                                 and prec == args.precisions[0] and R * N <= args.baseline_max_particles):
                             base_sec = time_baseline(batch, steps=2)
                             rows.append(dict(row, integrator="verlet", precision="float64",
@@ -211,7 +237,7 @@ def main(argv=None) -> int:
                                              particle_steps_per_second=R * N / base_sec,
                                              speedup_of_warp=base_sec / sec))
                             print(f"{R:>6} x {N:<7} {R * N:>10} {eff:>11} {'verlet':>6} {'float64':>7} "
-                                  f"{'numpy':>7} {'':>4} {ratio:>4.1f} {rho0:>4.2f} {nb:>7.1f} "
+                                  f"{'numpy':>7} {'':>4} {'':>4} {ratio:>4.1f} {rho0:>4.2f} {nb:>7.1f} "
                                   f"{1e3 * base_sec:>9.3f} {R * N / base_sec:>17.3e}"
                                   f"   (warp is {base_sec / sec:.1f}x faster)", flush=True)
                         if args.profile and not wp.get_device(batch.device).is_cpu:

@@ -1,0 +1,154 @@
+"""Particles stored in cell order (`warpvdw.engine.cell_order`): the sort is a permutation
+within each replica into nondecreasing cell keys, and nothing a user sees changes but for the
+order of the sums: rates, trajectories (Verlet's cached rates at the predicted velocities
+included), the split conduction, ADKE, checkpoints and set_state/state."""
+
+import numpy as np
+import pytest
+
+from conftest import lattice_configuration
+from warpvdw import Batch, Physics
+from warpvdw.engine.checkpoint import load_checkpoint, save_checkpoint
+from warpvdw.engine.physics import Effects
+
+BOX = np.array([21.0, 16.0])
+N_SIDE = 12
+R, N = 3, N_SIDE ** 2
+
+
+def _batch(cell_order_every, physics=None, effects=None, seed=5, integrator="verlet"):
+    rng = np.random.default_rng(seed)
+    # a jittered lattice in random order: a particle's neighbours are scattered in memory, and
+    # the lattice's edge rows meet across every periodic boundary
+    x = lattice_configuration(rng, R, N_SIDE, BOX, jitter=0.3)
+    x = np.stack([xr[rng.permutation(N)] for xr in x])
+    v = rng.normal(0.0, 0.3, x.shape)
+    masses = rng.uniform(0.8, 1.2, (R, N))  # the sort must carry each particle's own mass
+    temperature = rng.uniform(0.7, 1.3, (R, N))  # uneven, so that heat is conducted
+    physics = physics or Physics(h=2.5, H=5.0, eta=0.1, conductivity=2.0)
+    return Batch(x, v, temperature=temperature, masses=masses, box=BOX,
+                 target_temperature=[0.8, 1.0, 1.2], gradient_coefficient=[0.0, 1.0, 2.0],
+                 physics=physics, effects=effects, integrator=integrator, dt=0.02,
+                 device="cpu", precision="float64", cell_order_every=cell_order_every)
+
+
+def _cell_keys(batch):
+    x = batch.x.numpy().reshape(R, N, 2)
+    c = np.minimum((x / batch.grid.cell_width).astype(int), batch.grid.cells - 1)
+    return c[..., 1] * batch.grid.cells[0] + c[..., 0]
+
+
+def test_a_sort_permutes_each_replica_into_cell_order():
+    batch = _batch(0)
+    before = batch.state()
+    assert np.any(np.diff(_cell_keys(batch), axis=1) < 0)  # the configuration starts unsorted
+    batch.sort_by_cell()
+    keys = _cell_keys(batch)
+    assert np.all(np.diff(keys, axis=1) >= 0)
+    pid = batch.particle_id.numpy()
+    assert sorted(pid) == list(range(R * N))
+    assert np.array_equal(pid // N, np.arange(R * N) // N)  # no particle leaves its replica
+    stored = batch.x.numpy().reshape(R * N, 2)
+    assert np.array_equal(stored, before["positions"].reshape(R * N, 2)[pid])
+    assert not np.array_equal(pid, np.arange(R * N))
+    after = batch.state()
+    for key in ("positions", "velocities", "internal_energy", "masses"):
+        assert np.array_equal(after[key], before[key]), key
+
+
+def test_rates_after_a_sort_are_the_rates_before_it():
+    effects = Effects(cohesion=True, capillary=True, viscosity=True, conduction=True,
+                      thermostat=True)
+    plain, sorted_ = _batch(0, effects=effects), _batch(0, effects=effects)
+    sorted_.sort_by_cell()
+    a, b = plain.evaluate_rates(), sorted_.evaluate_rates()
+    assert set(a) == set(b)
+    for key in a:
+        scale = max(1.0, float(np.abs(a[key]).max()))
+        assert np.allclose(a[key], b[key], rtol=0, atol=1e-12 * scale), key
+
+
+PHYSICS = [
+    Physics(h=2.5, H=5.0, eta=0.1, conductivity=2.0),
+    Physics(h=2.5, H=5.0, eta=0.1, conductivity=2.0, conduction_scheme="sts"),
+    Physics(h=2.5, H=5.0, eta=0.1, adaptive_h=True, h_max_factor=1.5),
+    Physics(h=2.5, H=5.0, eta=0.1, conductivity=2.0, conduction_scheme="sts", adaptive_h=True,
+            h_max_factor=1.5),
+]
+PHYSICS_IDS = ["verlet", "split conduction", "adke", "adke and split conduction"]
+
+
+def _assert_same_run(plain, other):
+    assert plain.running.all() and other.running.all()
+    a, b = plain.state(), other.state()
+    for key in a:
+        assert np.allclose(a[key], b[key], rtol=0, atol=1e-10), key
+    assert np.allclose(plain.energies()["total"], other.energies()["total"], rtol=1e-12)
+
+
+@pytest.mark.parametrize("physics", PHYSICS, ids=PHYSICS_IDS)
+def test_sorting_every_few_steps_keeps_the_trajectory(physics):
+    plain, sorted_ = _batch(0, physics), _batch(3, physics)
+    plain.step(10)
+    sorted_.step(10)
+    assert not np.array_equal(sorted_.particle_id.numpy(), np.arange(R * N))
+    _assert_same_run(plain, sorted_)
+
+
+@pytest.mark.parametrize("physics", PHYSICS, ids=PHYSICS_IDS)
+@pytest.mark.parametrize("integrator", ["verlet", "rk4"])
+def test_a_reorder_between_steps_keeps_the_trajectory(physics, integrator):
+    """Mid-run, with Verlet's rates cached: a random order within each replica moves every
+    particle (a sort a few steps after the last one moves few)."""
+    plain, moved = _batch(0, physics, integrator=integrator), _batch(0, physics, integrator=integrator)
+    plain.step(3)
+    moved.step(3)
+    rng = np.random.default_rng(1)
+    order = np.concatenate([r * N + rng.permutation(N) for r in range(R)])
+    moved.permute_particles(order)
+    assert np.array_equal(moved.particle_id.numpy(), order)
+    plain.step(3)
+    moved.step(3)
+    _assert_same_run(plain, moved)
+
+
+def test_a_bad_order_is_refused():
+    batch = _batch(0)
+    swap_across_replicas = np.arange(R * N)
+    swap_across_replicas[[0, N]] = [N, 0]
+    for bad in (np.arange(R * N - 1), np.zeros(R * N, int), swap_across_replicas):
+        with pytest.raises(ValueError, match="order: .*allowed: a permutation"):
+            batch.permute_particles(bad)
+
+
+def test_a_checkpoint_of_a_sorted_batch_continues_bit_for_bit(tmp_path):
+    straight = _batch(3)
+    straight.step(10)
+    assert straight.running.all()
+    first = _batch(3)
+    first.step(5)   # sorted at steps 0 and 3; the next sort is at 6, after the resume
+    resumed = load_checkpoint(save_checkpoint(first, tmp_path / "ckpt.npz"), device="cpu")
+    assert resumed.cell_order_every == 3
+    assert np.array_equal(resumed.particle_id.numpy(), first.particle_id.numpy())
+    resumed.step(5)
+    a, b = straight.state(), resumed.state()
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+
+
+def test_set_state_takes_the_original_order_after_a_sort():
+    batch = _batch(1)
+    batch.step(2)
+    rng = np.random.default_rng(9)
+    positions = rng.uniform(0.0, 1.0, (R, N, 2)) * BOX
+    u = rng.uniform(0.5, 1.0, (R, N))
+    batch.set_state(positions=positions, internal_energy=u)
+    s = batch.state()
+    assert np.allclose(s["positions"], positions, rtol=0, atol=1e-12)
+    assert np.array_equal(s["internal_energy"], u)
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True])
+def test_a_bad_cell_order_interval_is_refused(bad):
+    with pytest.raises(ValueError, match="cell_order_every: got .*allowed: an integer >= 0"):
+        _batch(bad)
