@@ -206,9 +206,11 @@ def test_validate_scene_parameters():
     p = validate_scene_parameters({"n_particles": 200, "temperature": 0.7, "M": 0, "dt": 0.01})
     assert (p.n_particles, p.temperature, p.M, p.dt) == (200, 0.7, 0.0, 0.01)
     with pytest.raises(ConfigError) as info:
-        validate_scene_parameters({"temperature": -1.0, "H": 1.0, "integrator": "euler", "nope": 1})
+        validate_scene_parameters({"temperature": -1.0, "H": 1.0, "integrator": "euler", "nope": 1,
+                                   "cell_order_every": -5})
     text = str(info.value)
-    for key in ("temperature: got -1.0", "H: got 1.0", "integrator: got 'euler'", "nope: unknown key"):
+    for key in ("temperature: got -1.0", "H: got 1.0", "integrator: got 'euler'", "nope: unknown key",
+                "cell_order_every: got -5"):
         assert key in text, text
     assert isinstance(info.value, ValueError)  # what `warpvdw scene` catches
 
