@@ -5,8 +5,8 @@ included), the split conduction, ADKE, checkpoints and set_state/state."""
 
 import numpy as np
 import pytest
-
 from conftest import lattice_configuration
+
 from warpvdw import Batch, Physics
 from warpvdw.engine.checkpoint import load_checkpoint, save_checkpoint
 from warpvdw.engine.physics import Effects
@@ -52,8 +52,30 @@ def test_a_sort_permutes_each_replica_into_cell_order():
     assert np.array_equal(stored, before["positions"].reshape(R * N, 2)[pid])
     assert not np.array_equal(pid, np.arange(R * N))
     after = batch.state()
-    for key in ("positions", "velocities", "internal_energy", "masses"):
+    for key in before:  # the state and the fields of the last evaluation
         assert np.array_equal(after[key], before[key]), key
+
+
+def test_a_frozen_replica_keeps_every_field_through_a_reorder():
+    """A frozen replica's fields are never evaluated again: the reorder alone must carry them
+    (its particles do not move, so a sort would leave them where they are: a random order)."""
+    effects = Effects(cohesion=True, capillary=True, viscosity=True, conduction=True,
+                      thermostat=True)
+    batch = _batch(0, effects=effects)
+    batch.step(2)
+    frozen = batch.status.numpy().copy()
+    frozen[1] = 3
+    batch.status.assign(frozen)
+    fields = ["x", "v", "u", "mass", "rho", "rhobar", "temperature", "sound_speed", "stress_h",
+              "stress_H", "velocity_gradient", "grad_rhobar", "lap_rhobar", "dvdt", "dudt"]
+    assert all(getattr(batch, name).shape[0] == R * N for name in fields)
+    before = {name: batch.particle_array(getattr(batch, name))[1] for name in fields}
+    rng = np.random.default_rng(2)
+    batch.permute_particles(np.concatenate([r * N + rng.permutation(N) for r in range(R)]))
+    batch.step(2)
+    assert batch.running.tolist() == [True, False, True]
+    for name in fields:
+        assert np.array_equal(batch.particle_array(getattr(batch, name))[1], before[name]), name
 
 
 def test_rates_after_a_sort_are_the_rates_before_it():
@@ -87,8 +109,10 @@ def _assert_same_run(plain, other):
 
 
 @pytest.mark.parametrize("physics", PHYSICS, ids=PHYSICS_IDS)
-def test_sorting_every_few_steps_keeps_the_trajectory(physics):
-    plain, sorted_ = _batch(0, physics), _batch(3, physics)
+@pytest.mark.parametrize("integrator", ["verlet", "rk4"])
+def test_sorting_every_few_steps_keeps_the_trajectory(physics, integrator):
+    plain = _batch(0, physics, integrator=integrator)
+    sorted_ = _batch(3, physics, integrator=integrator)
     plain.step(10)
     sorted_.step(10)
     assert not np.array_equal(sorted_.particle_id.numpy(), np.arange(R * N))
@@ -121,11 +145,14 @@ def test_a_bad_order_is_refused():
             batch.permute_particles(bad)
 
 
-def test_a_checkpoint_of_a_sorted_batch_continues_bit_for_bit(tmp_path):
-    straight = _batch(3)
+@pytest.mark.parametrize("physics, integrator", [(PHYSICS[0], "verlet"), (PHYSICS[3], "verlet"),
+                                                 (PHYSICS[1], "rk4")],
+                         ids=["verlet", "adke and split conduction", "rk4 split conduction"])
+def test_a_checkpoint_of_a_sorted_batch_continues_bit_for_bit(tmp_path, physics, integrator):
+    straight = _batch(3, physics, integrator=integrator)
     straight.step(10)
     assert straight.running.all()
-    first = _batch(3)
+    first = _batch(3, physics, integrator=integrator)
     first.step(5)   # sorted at steps 0 and 3; the next sort is at 6, after the resume
     resumed = load_checkpoint(save_checkpoint(first, tmp_path / "ckpt.npz"), device="cpu")
     assert resumed.cell_order_every == 3
@@ -152,3 +179,19 @@ def test_set_state_takes_the_original_order_after_a_sort():
 def test_a_bad_cell_order_interval_is_refused(bad):
     with pytest.raises(ValueError, match="cell_order_every: got .*allowed: an integer >= 0"):
         _batch(bad)
+
+
+@pytest.mark.filterwarnings("ignore:quench. steps / sample_every")  # a short run on purpose
+def test_a_scene_run_sorts_at_its_cell_order_interval(monkeypatch):
+    from warpvdw.engine.batch import Batch
+    from warpvdw.scenes.parameters import SceneParameters
+    from warpvdw.scenes.runner import run_scene
+
+    sorts = []
+    original = Batch.sort_by_cell
+    monkeypatch.setattr(Batch, "sort_by_cell", lambda self: (sorts.append(self.step_count),
+                                                             original(self))[1])
+    params = SceneParameters(n_particles=100, mean_density=0.6, aspect_ratio=1.0, steps=40,
+                             sample_every=10, equilibration_steps=10, cell_order_every=20)
+    run_scene("quench", params, n_replicas=1, device="cpu")
+    assert sorts == [0, 20, 40]

@@ -48,6 +48,12 @@ def test_good_file():
     assert parse(GOOD + "# a comment\n").sweep_hash == cfg.sweep_hash
     assert parse(GOOD.replace("steps: 20", "steps: 30")).sweep_hash != cfg.sweep_hash
     assert parse(GOOD.replace("batch_size: 4", "batch_size: 8")).sweep_hash == cfg.sweep_hash
+    # the cell order is how a run executes, not what it computes: a sweep stays resumable
+    unsorted = parse(GOOD.replace("  name: quench\n", "  name: quench\n  cell_order_every: 0\n"))
+    assert unsorted.params.cell_order_every == 0 != cfg.params.cell_order_every
+    assert unsorted.sweep_hash == cfg.sweep_hash
+    assert parse(GOOD.replace("  name: quench\n", "  name: quench\n  eta: 0.2\n")).sweep_hash \
+        != cfg.sweep_hash
 
 
 def test_ranges_and_scalars():

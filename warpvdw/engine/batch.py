@@ -184,7 +184,8 @@ class Batch:
         self.replica = arr(np.repeat(np.arange(R, dtype=np.int32), N), wp.int32)
         #: (R N,) each stored particle's original index (`warpvdw.engine.cell_order`)
         self.particle_id = arr(np.arange(n, dtype=np.int32), wp.int32)
-        self._cell_order: CellOrder | None = None   # made at the first sort
+        self._cell_order = (CellOrder(R, self.grid.cells, self.grid.inv_cell, n, d, scalar, dev)
+                            if self.cell_order_every else None)   # else made at a first sort
         self._permute_scratch: dict = {}
         self.status = wp.zeros(R, dtype=wp.int32, device=dev)
         self.failed_step = arr(np.full(R, _INT_MAX, dtype=np.int32), wp.int32)
@@ -324,7 +325,7 @@ class Batch:
         lap_rhobar (R, N), core_energy (R,) (the pair potential Phi of each replica)."""
         self.rates(self.x, self.v, self.u)
         self.integrator.invalidate()
-        read = self.particle_array
+        read = self.particle_reader()
         out = {"rho": read(self.rho), "rhobar": read(self.rhobar),
                "temperature": read(self.temperature), "sound_speed": read(self.sound_speed),
                "dvdt": read(self.dvdt), "dudt": read(self.dudt)}
@@ -450,20 +451,27 @@ class Batch:
         """Current state as float64 NumPy arrays: positions, velocities (R, N, d);
         internal_energy, masses, density, cohesive_density, temperature (R, N) (the last three
         from the latest rate evaluation)."""
-        read = self.particle_array
+        read = self.particle_reader()
         return {"positions": read(self.x), "velocities": read(self.v),
                 "internal_energy": read(self.u), "masses": read(self.mass),
                 "density": read(self.rho), "cohesive_density": read(self.rhobar),
                 "temperature": read(self.temperature)}
 
-    def particle_array(self, a: wp.array) -> np.ndarray:
+    def particle_array(self, a: wp.array, particle_id: np.ndarray | None = None) -> np.ndarray:
         """A float64 host copy of the per-particle device array ``a`` ((R N,) of scalars,
         vectors or matrices), shaped (R, N, ...), with the particles in their original order
-        (the order they were given in, whatever order they are stored in)."""
+        (the order they were given in, whatever order they are stored in). ``particle_id``: a
+        host copy of `particle_id` to reuse across several reads of the same step."""
         values = a.numpy().astype(float)
         out = np.empty_like(values)
-        out[self.particle_id.numpy()] = values
+        out[self.particle_id.numpy() if particle_id is None else particle_id] = values
         return out.reshape((self.n_replicas, self.n_per_replica) + values.shape[1:])
+
+    def particle_reader(self):
+        """``read(a)``: `particle_array` with `particle_id` copied to the host once, for several
+        arrays of the same step."""
+        pid = self.particle_id.numpy()
+        return lambda a: self.particle_array(a, pid)
 
     def _to_storage(self, values) -> np.ndarray:
         """(R N, ...) rows of an (R, N, ...) original-order array, in the storage order."""

@@ -37,6 +37,9 @@ SCENES = ("quench", "slab", "droplet", "bubble")
 TWO_PHASE_SCENES = ("slab", "droplet", "bubble")
 #: Particles per replica of a quench with ``n_particles: auto``.
 QUENCH_PARTICLES = 400
+#: Fields that change how a run is executed, not what it computes (but for rounding): not part
+#: of a sweep's or a batch's identity, so changing one keeps a sweep directory resumable.
+EXECUTION_FIELDS = ("cell_order_every",)
 
 
 @dataclass(frozen=True)

@@ -122,7 +122,8 @@ def time_baseline(batch, steps: int = 2) -> float:
 
 
 def time_sort(batch, repeats: int = 5) -> float:
-    """Seconds of one `Batch.sort_by_cell` (the sort, the permutation and the grid build)."""
+    """Seconds of one `Batch.sort_by_cell` (the sort, the permutation and the grid build) of a
+    batch that is already in cell order, as a run's batch is at every sort after its first."""
     import warp as wp
 
     batch.sort_by_cell()

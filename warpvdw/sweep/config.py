@@ -61,6 +61,7 @@ from warpvdw.problems import ConfigError, _Checker, _short, format_path
 from warpvdw.scenes.coexistence import window_problems
 from warpvdw.scenes.geometry import bulk_geometry_problems, resolve_geometry
 from warpvdw.scenes.parameters import (
+    EXECUTION_FIELDS,
     SCENES,
     SceneParameters,
     _check_run_values,
@@ -547,8 +548,10 @@ class SweepConfig:
 
     def identity(self) -> dict:
         """What makes two sweeps the same sweep: scene, parameters, grid, package version.
-        Execution settings (device, batch_size, checkpoint_every, cluster) are not part of it."""
-        return {"format": 1, "scene": self.scene, "parameters": self.parameter_dict(),
+        Execution settings (device, batch_size, checkpoint_every, cluster and the scene's
+        `EXECUTION_FIELDS`) are not part of it."""
+        parameters = {k: v for k, v in self.parameter_dict().items() if k not in EXECUTION_FIELDS}
+        return {"format": 1, "scene": self.scene, "parameters": parameters,
                 "temperatures": list(self.temperatures), "M": list(self.Ms),
                 "replicas": self.replicas, "warpvdw_version": __version__}
 
