@@ -51,7 +51,9 @@ the slab and droplet observers sample only there). Replicas that are not running
 the health check) get NaN. With ``pressure_tensor: false`` in the scene parameters the pair
 virial is not computed (one more neighbour pass a sample): pressures and tensions are then
 NaN. The virial is the Warp pass `warpvdw.engine.virial.particle_virials`, built from the
-force pass's own term functions; everything else is NumPy float64 on ``batch.state()``. Both
+force pass's own term functions, and the slab's density profile is computed for every replica
+in one launch (`warpvdw.scenes.profiles`; `density_profile` is its NumPy reference);
+everything else is NumPy float64 on ``batch.state()``. Both
 read the stored rate arrays of the last rate evaluation (no extra rate evaluation, so the
 trajectory is untouched). The slab observer works in 2D and 3D; the droplet and quench
 observers are 2D only and raise NotImplementedError in 3D.
@@ -75,6 +77,7 @@ from warpvdw.engine.kernels import lucy_normalisation
 from warpvdw.engine.virial import particle_virials
 from warpvdw.eos import VanDerWaals
 from warpvdw.scenes.measurement import Measurement
+from warpvdw.scenes.profiles import DensityProfiles
 from warpvdw.timeseries import averaging_window_start
 
 __all__ = [
@@ -126,7 +129,10 @@ def lucy_f(r, h, dim: int = 2):
 
 
 @functools.lru_cache(maxsize=32)
-def _projected_table(h: float, dim: int, n: int = 1025):
+def projected_kernel_table(h: float, dim: int, n: int = 1025):
+    """(s, K(s)): ``n`` equally spaced points on [0, h] of the projected kernel (below), the
+    table `projected_kernel` and the device profiles (`warpvdw.scenes.profiles`) interpolate
+    linearly."""
     s = np.linspace(0.0, h, n)
     # K(s) = int over the transverse (d-1)-plane of W(sqrt(s^2 + t^2)), t = transverse radius
     t = np.linspace(0.0, h, 2049)
@@ -144,7 +150,7 @@ def projected_kernel(s, h: float, dim: int = 2):
     """The Lucy kernel integrated over the directions transverse to x: K(s) = int W(|(s, t)|)
     dt (2D) or dt^2 (3D). int K ds = 1; the y-averaged SPH field of particles j is
     sum_j m_j K(x - x_j) / A_transverse."""
-    table_s, table_k = _projected_table(float(h), int(dim))
+    table_s, table_k = projected_kernel_table(float(h), int(dim))
     return np.interp(np.abs(np.asarray(s, float)), table_s, table_k, right=0.0)
 
 
@@ -468,6 +474,7 @@ class SlabObserver:
         self.virial = []         # (R, d, d) box-integrated virial tensor
         self.field = []          # (R, d, d) box-integrated local-field tensor
         self.box = None
+        self._profiles = None    # DensityProfiles of the batch, made at the first sample
 
     def sample(self, batch, index, time) -> None:
         if index < self.start:
@@ -485,15 +492,17 @@ class SlabObserver:
         fld = np.full((R, d, d), np.nan)
         bin_volume = box[0] / nb * np.prod(box[1:])
         virials = particle_virials(batch) if tensor else None
-        for r in range(R):
-            if not a["ok"][r]:
-                continue
+        ok = a["ok"]
+        centres = np.zeros(R)
+        for r in np.flatnonzero(ok):
+            centres[r] = periodic_centre(a["positions"][r][:, 0], box[0], a["masses"][r])
+        if self._profiles is None:
+            table = projected_kernel_table(float(batch.physics.h), batch.dim)[1]
+            self._profiles = DensityProfiles(batch, nb, table)
+        prof[ok] = self._profiles(batch, centres)[ok]   # = density_profile, on the device
+        for r in np.flatnonzero(ok) if tensor else ():
             x = a["positions"][r]
-            m = a["masses"][r]
-            c = periodic_centre(x[:, 0], box[0], m)
-            _, prof[r] = density_profile(x, m, box, batch.physics.h, nb, centre=c)
-            if not tensor:
-                continue
+            c = centres[r]
             w = virials[r]
             vir[r] = w.sum(axis=0)
             fld[r] = _field(batch, a, r).sum(axis=0)
