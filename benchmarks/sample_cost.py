@@ -1,0 +1,109 @@
+#!/usr/bin/env python
+"""What one sample of a sweep's batch costs, observer by observer (issue 16, "the whole run,
+not only the step"): the host time between two stretches of steps.
+
+    python benchmarks/sample_cost.py benchmarks/coexistence/vapour_long.yaml --device cpu
+
+Builds one batch of the sweep's scene as the runner does (every temperature x ``replicas``
+at the largest M, the sweep's geometry and dt), evaluates the rates once, and times each
+observer's ``sample`` (the scene's own and the coexistence verdicts), the state copy, the
+energies and the device histogram: the median of ``--repeats`` after one warm-up (kernel
+loading). Then the slab profile alone, the device kernel (`warpvdw.scenes.profiles`) against
+the NumPy reference it replaced (`warpvdw.scenes.measurements.density_profile`). Prints the
+command, the device, the size and one line each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+try:  # allow running from a checkout without installing the package
+    import warpvdw  # noqa: F401
+except ImportError:  # pragma: no cover
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import warp as wp  # noqa: E402
+
+from warpvdw.engine.batch import Batch  # noqa: E402
+from warpvdw.engine.device import device_description, resolve_device  # noqa: E402
+from warpvdw.scenes.coexistence import CoexistenceObserver  # noqa: E402
+from warpvdw.scenes.histograms import device_density_histogram, histogram_edges  # noqa: E402
+from warpvdw.scenes.initial import initial_condition  # noqa: E402
+from warpvdw.scenes.measurements import (  # noqa: E402
+    density_profile,
+    observers_for,
+    projected_kernel_table,
+)
+from warpvdw.scenes.parameters import needed_effects  # noqa: E402
+from warpvdw.scenes.profiles import DensityProfiles  # noqa: E402
+from warpvdw.sweep.config import load_sweep  # noqa: E402
+from warpvdw.sweep.plan import resolve_time_step  # noqa: E402
+
+
+def median_seconds(fn, repeats: int, device) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        wp.synchronize_device(device)
+        t0 = time.perf_counter()
+        fn()
+        wp.synchronize_device(device)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("sweep")
+    parser.add_argument("--device", default=None)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+    wp.config.quiet = True
+    device = resolve_device(args.device)
+    cfg = resolve_time_step(load_sweep(args.sweep))
+    p = cfg.params
+    M = max(cfg.Ms)
+    T = np.repeat(np.asarray(cfg.temperatures, float), cfg.replicas)
+    ic = initial_condition(cfg.scene, p, T, p.seed + np.arange(len(T)))
+    batch = Batch(ic.positions, ic.velocities, temperature=ic.start_temperature,
+                  masses=ic.masses, box=ic.box, target_temperature=T, gradient_coefficient=M,
+                  physics=p.physics(), effects=needed_effects(cfg.scene, p, [M]),
+                  integrator=p.integrator, dt=p.dt, device=device, precision=p.precision,
+                  cell_order_every=p.cell_order_every)
+    batch.evaluate_rates()
+    print("command: python benchmarks/sample_cost.py "
+          + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])))
+    print(f"device:  {device_description(device)}")
+    print(f"batch:   {batch.n_replicas} replicas x {batch.n_per_replica} particles "
+          f"({cfg.scene}, M = {M:g}); ms per sample, median of {args.repeats}")
+    edges = histogram_edges(p.histogram_bins, 1.0 / p.physics().b)
+    rows = {"state()": batch.state, "energies()": batch.energies,
+            "device histogram": lambda: device_density_histogram(
+                batch.rho, batch.replica, batch.n_replicas, edges)}
+    for obs in [*observers_for(cfg.scene, p), CoexistenceObserver(cfg.scene, p)]:
+        if hasattr(obs, "start"):
+            obs.start = 0   # sample now, not only in the averaging window
+        rows[f"{type(obs).__name__}.sample"] = lambda obs=obs: obs.sample(batch, 0, 0.0)
+    if cfg.scene == "slab":
+        table = projected_kernel_table(float(p.h), batch.dim)[1]
+        profiles = DensityProfiles(batch, 128, table)
+        centres = np.zeros(batch.n_replicas)
+        st = batch.state()
+        rows["  slab profiles, device kernel"] = lambda: profiles(batch, centres)
+        rows["  slab profiles, NumPy (before)"] = lambda: [
+            density_profile(st["positions"][r], st["masses"][r], batch.box, p.h, 128, centre=0.0)
+            for r in range(batch.n_replicas)]
+    for name, fn in rows.items():
+        print(f"  {name:<34} {1e3 * median_seconds(fn, args.repeats, device):9.1f} ms", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
