@@ -476,6 +476,10 @@ class SlabObserver:
         self.box = None
         self._profiles = None    # DensityProfiles of the batch, made at the first sample
 
+    def __getstate__(self) -> dict:
+        # run checkpoints pickle the observers; the device buffers are made again on resume
+        return {**self.__dict__, "_profiles": None}
+
     def sample(self, batch, index, time) -> None:
         if index < self.start:
             return
