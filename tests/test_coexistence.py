@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from warpvdw.scenes.coexistence import (BULK_DEPTH, PLATEAU_DEPTH, VAPOUR_RESOLUTION, count_domains,
-                                        judge, judge_phase, judge_samples, otsu_threshold,
-                                        phase_threshold, sample_phases, signed_distance)
+                                        fit_interface, interface_model,
+                                        interface_model_jacobian, judge, judge_phase,
+                                        judge_samples, otsu_threshold, phase_threshold,
+                                        sample_phases, signed_distance)
 from warpvdw.eos import VanDerWaals, coexistence
 from warpvdw.scenes.measurements import grid_density
 from warpvdw.engine.kernels import lucy_second_moment
@@ -16,6 +18,24 @@ from warpvdw.engine.physics import Physics
 from warpvdw.scenes.parameters import SceneParameters
 from warpvdw.scenes.geometry import (bulk_geometry_problems, bulk_thickness,
                                      expected_interface_width, resolve_geometry)
+
+
+# ----------------------------------------------------------------------------- interface fit
+def test_the_interface_fit_jacobian_is_the_model_derivative():
+    s = np.linspace(-10.0, 10.0, 201)
+    p = np.array([0.9, 0.1, 0.7, 1.8])
+    eps = 1e-6
+    central = np.column_stack([(interface_model(s, *(p + eps * e)) - interface_model(s, *(p - eps * e)))
+                               / (2 * eps) for e in np.eye(4)])
+    assert np.allclose(interface_model_jacobian(s, *p), central, rtol=0, atol=1e-8)
+
+
+def test_the_interface_fit_recovers_a_noisy_profile():
+    rng = np.random.default_rng(4)
+    s = rng.uniform(-15.0, 15.0, 4000)
+    true = (0.95, 0.12, 0.8, 2.2)
+    fit = fit_interface(s, interface_model(s, *true) + rng.normal(0.0, 0.02, s.size), 0.5)
+    assert np.allclose(fit, true, rtol=0.03, atol=0.03)
 
 
 # ----------------------------------------------------------------------------- geometry helpers

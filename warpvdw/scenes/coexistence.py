@@ -161,6 +161,15 @@ def interface_model(s, rho_l, rho_v, s0, w):
     return rho_v + 0.5 * (rho_l - rho_v) * (1.0 + np.tanh((np.asarray(s, float) - s0) / w))
 
 
+def interface_model_jacobian(s, rho_l, rho_v, s0, w):
+    """(len(s), 4) derivatives of `interface_model` by (rho_l, rho_v, s0, w), for the fit
+    (analytic: the fit needs no finite-difference evaluations)."""
+    z = (np.asarray(s, float) - s0) / w
+    t = np.tanh(z)
+    slope = -0.5 * (rho_l - rho_v) * (1.0 - t * t) / w
+    return np.column_stack([0.5 * (1.0 + t), 0.5 * (1.0 - t), slope, slope * z])
+
+
 def count_domains(dense) -> int:
     """Connected regions of ``dense`` (True) on a periodic grid (face neighbours)."""
     labels, n = label(dense)
@@ -251,6 +260,7 @@ def fit_interface(s, field, bin_width: float):
             warnings.simplefilter("ignore")
             popt, _ = curve_fit(interface_model, sc, prof, p0=[hi, lo, 0.0, 2.0 * bin_width],
                                 sigma=1.0 / np.sqrt(counts[use]), maxfev=5000,
+                                jac=interface_model_jacobian,
                                 bounds=([-np.inf, -np.inf, sc.min(), 1e-3 * bin_width],
                                         [np.inf, np.inf, sc.max(), sc.max() - sc.min()]))
     except (RuntimeError, ValueError):
