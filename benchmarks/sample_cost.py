@@ -4,13 +4,17 @@ not only the step"): the host time between two stretches of steps.
 
     python benchmarks/sample_cost.py benchmarks/coexistence/vapour_long.yaml --device cpu
 
-Builds one batch of the sweep's scene as the runner does (every temperature x ``replicas``
-at the largest M, the sweep's geometry and dt), evaluates the rates once, and times each
-observer's ``sample`` (the scene's own and the coexistence verdicts), the state copy, the
-energies and the device histogram: the median of ``--repeats`` after one warm-up (kernel
-loading). Then the slab profile alone, the device kernel (`warpvdw.scenes.profiles`) against
-the NumPy reference it replaced (`warpvdw.scenes.measurements.density_profile`). Prints the
-command, the device, the size and one line each.
+Builds one batch of the sweep's scene as the runner builds a fresh one (every temperature x
+``replicas`` at the largest M, the runner's seeds, the sweep's geometry and dt; not
+equilibrated, so the fits run on the initial state; the sweep's batch_size is not applied),
+evaluates the rates once, and times each observer's ``sample`` (the scene's own and the
+coexistence verdicts), the state copy (also inside each observer's row), the energies and the
+device histogram: the median of ``--repeats`` after one warm-up (kernel loading). Then the
+totals a sample costs outside and inside the averaging window (where the scene's observer and
+the histogram sample too), and the slab profile alone, the device kernel
+(`warpvdw.scenes.profiles`) against the NumPy reference it replaced
+(`warpvdw.scenes.measurements.density_profile`). Prints the command, the device, the size and
+one line each.
 """
 
 from __future__ import annotations
@@ -71,7 +75,8 @@ def main(argv=None) -> int:
     p = cfg.params
     M = max(cfg.Ms)
     T = np.repeat(np.asarray(cfg.temperatures, float), cfg.replicas)
-    ic = initial_condition(cfg.scene, p, T, p.seed + np.arange(len(T)))
+    seeds = np.tile(p.seed + np.arange(cfg.replicas), len(cfg.temperatures))  # as the runner's
+    ic = initial_condition(cfg.scene, p, T, seeds)
     batch = Batch(ic.positions, ic.velocities, temperature=ic.start_temperature,
                   masses=ic.masses, box=ic.box, target_temperature=T, gradient_coefficient=M,
                   physics=p.physics(), effects=needed_effects(cfg.scene, p, [M]),
@@ -87,10 +92,13 @@ def main(argv=None) -> int:
     rows = {"state()": batch.state, "energies()": batch.energies,
             "device histogram": lambda: device_density_histogram(
                 batch.rho, batch.replica, batch.n_replicas, edges)}
+    windowed = ["device histogram"]   # the parts that sample only in the averaging window
     for obs in [*observers_for(cfg.scene, p), CoexistenceObserver(cfg.scene, p)]:
+        name = f"{type(obs).__name__}.sample"
         if hasattr(obs, "start"):
             obs.start = 0   # sample now, not only in the averaging window
-        rows[f"{type(obs).__name__}.sample"] = lambda obs=obs: obs.sample(batch, 0, 0.0)
+            windowed.append(name)
+        rows[name] = lambda obs=obs: obs.sample(batch, 0, 0.0)
     if cfg.scene == "slab":
         table = projected_kernel_table(float(p.h), batch.dim)[1]
         profiles = DensityProfiles(batch, 128, table)
@@ -100,8 +108,14 @@ def main(argv=None) -> int:
         rows["  slab profiles, NumPy (before)"] = lambda: [
             density_profile(st["positions"][r], st["masses"][r], batch.box, p.h, 128, centre=0.0)
             for r in range(batch.n_replicas)]
+    ms = {}
     for name, fn in rows.items():
-        print(f"  {name:<34} {1e3 * median_seconds(fn, args.repeats, device):9.1f} ms", flush=True)
+        ms[name] = 1e3 * median_seconds(fn, args.repeats, device)
+        print(f"  {name:<34} {ms[name]:9.1f} ms", flush=True)
+    parts = [n for n in ms if n.endswith(".sample") or n in ("energies()", "device histogram")]
+    outside = sum(ms[n] for n in parts if n not in windowed)
+    print(f"  {'a sample outside the window':<34} {outside:9.1f} ms")
+    print(f"  {'a sample inside the window':<34} {outside + sum(ms[n] for n in windowed):9.1f} ms")
     return 0
 
 

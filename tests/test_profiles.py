@@ -8,10 +8,12 @@ import pytest
 
 from warpvdw import Batch, Physics
 from warpvdw.scenes.measurements import (
+    SlabObserver,
     density_profile,
     periodic_centre,
     projected_kernel_table,
 )
+from warpvdw.scenes.parameters import SceneParameters
 from warpvdw.scenes.profiles import DensityProfiles
 
 H = 2.5
@@ -60,3 +62,27 @@ def test_device_profiles_read_the_stored_order_of_a_sorted_batch():
     batch.sort_by_cell()
     assert not np.array_equal(batch.particle_id.numpy(), np.arange(batch.n_total))
     assert np.allclose(DensityProfiles(batch, 64, table)(batch, centres), before, rtol=1e-12)
+
+
+def test_profiles_refuse_a_batch_of_another_geometry():
+    rng = np.random.default_rng(8)
+    batch = _batch(2, "float32", rng)
+    profiles = DensityProfiles(batch, 32, projected_kernel_table(H, 2)[1])
+    other = Batch(rng.random((2, 400, 2)) * batch.box, None, temperature=1.0, box=batch.box,
+                  physics=batch.physics, device="cpu")
+    with pytest.raises(ValueError, match="DensityProfiles: made for"):
+        profiles(other, np.zeros(2))
+
+
+def test_the_slab_observer_gives_a_frozen_replica_no_profile():
+    rng = np.random.default_rng(9)
+    batch = _batch(2, "float64", rng)
+    status = batch.status.numpy().copy()
+    status[1] = 3
+    batch.status.assign(status)
+    obs = SlabObserver(SceneParameters(h=H, H=2 * H, pressure_tensor=False))
+    obs.start = 0
+    obs.sample(batch, 0, 0.0)
+    profile = obs.profiles[-1]
+    assert np.isnan(profile[1]).all()
+    assert np.isfinite(profile[[0, 2]]).all() and (profile[[0, 2]] > 0).all()

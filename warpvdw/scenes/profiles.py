@@ -10,7 +10,7 @@ transverse area: `warpvdw.scenes.measurements.density_profile`, which is its Num
 reference, for all replicas in one launch. One thread a (replica, bin) sums over the replica's
 particles in a fixed order, so the result does not depend on the launch (no atomics) and is
 float64 whatever the batch's precision. It moves the slab sample's profile off the host:
-NumPy took ~9 ms a replica of 8266 particles a sample, in the host's time between the GPU's
+NumPy took ~3.3 ms a replica of 8266 particles a sample, in the host's time between the GPU's
 steps.
 """
 
@@ -81,11 +81,20 @@ class DensityProfiles:
         self._xs = wp.zeros(batch.n_total, dtype=wp.float64, device=dev)
         self._ms = wp.zeros(batch.n_total, dtype=wp.float64, device=dev)
         self._out = wp.zeros((batch.n_replicas, self.n_bins), dtype=wp.float64, device=dev)
+        self._geometry = self._geometry_of(batch)
+
+    @staticmethod
+    def _geometry_of(batch) -> tuple:
+        return (batch.n_replicas, batch.n_per_replica, tuple(np.asarray(batch.box, float)),
+                float(batch.physics.h), batch.dim, str(batch.device))
 
     def __call__(self, batch, centres) -> np.ndarray:
         """(R, B) float64 profiles of every replica, each moved so that its ``centres`` ((R,)
         slab centres along x) sits at L_x / 2. Replicas that are not running are computed
         too (mask them)."""
+        if self._geometry_of(batch) != self._geometry:
+            raise ValueError(f"DensityProfiles: made for (R, N, box, h, dim, device) "
+                             f"{self._geometry}, called with {self._geometry_of(batch)}")
         dev, L = batch.device, float(self.box[0])
         centres = wp.array(np.asarray(centres, float), dtype=wp.float64, device=dev)
         wp.launch(self._shift, dim=batch.n_total,
