@@ -8,8 +8,8 @@ script times a density-like pass (rho within h, rhobar within H, the Lucy kernel
 state (`warpvdw.studies.bench.build_batch`, cohesion set) over
 
 - the engine's HashGrid (zplanes, 3 x 3 cells of H), grid build included, against
-- a hand-written per-replica 2D cell list (sort by replica-major cell key with
-  `warp.utils.radix_sort_pairs`, cell starts, a (2k + 1)^2 stencil of cells H / k wide),
+- a hand-written per-replica 2D cell list (the engine's cell sort, `warpvdw.engine.cell_order`,
+  over cells H / k wide, cell starts, a (2k + 1)^2 stencil of cells),
   sort included, for k = 1, 2, 3,
 
 and, to see what storing the particles in cell order would buy, the HashGrid pass with the
@@ -32,6 +32,7 @@ import time
 import numpy as np
 import warp as wp
 
+from warpvdw.engine.cell_order import CellOrder
 from warpvdw.engine.kernels import lucy
 from warpvdw.engine.neighbours import periodic_functions
 from warpvdw.studies.bench import build_batch, parse_shape
@@ -66,17 +67,6 @@ def density_hash_grid(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: floa
         s, t = density_pair(xi, x[j], box, h, H, s, t)
     rho[i] = s
     rhobar[i] = t
-
-
-@wp.kernel
-def cell_keys(x: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32), inv_width: vec,
-              nx: int, ny: int, keys: wp.array(dtype=wp.int32), order: wp.array(dtype=wp.int32)):
-    i = wp.tid()
-    p = x[i]
-    cx = wp.min(int(p[0] * inv_width[0]), nx - 1)
-    cy = wp.min(int(p[1] * inv_width[1]), ny - 1)
-    keys[i] = (replica[i] * ny + cy) * nx + cx
-    order[i] = i
 
 
 @wp.kernel
@@ -123,21 +113,17 @@ def cell_grid(batch, k: int):
     return int(cells[0]), int(cells[1]), vec(*(cells / batch.box))
 
 
-def sort_by_cell(x, replica, nx: int, ny: int, inv_width, keys, order) -> None:
-    """Write the particles' replica-major cell keys, sorted, into ``keys`` and their indices in
-    that order into ``order`` ((2n,) int32 each: the radix sort's scratch is the second half)."""
-    n = x.shape[0]
-    wp.launch(cell_keys, n, inputs=[x, replica, inv_width, nx, ny, keys, order], device=x.device)
-    wp.utils.radix_sort_pairs(keys, order, n)
+def cell_sorter(batch, k: int) -> CellOrder:
+    """The engine's cell sort (`warpvdw.engine.cell_order`: replica-major, row-major keys) over
+    the cells of `cell_grid` (``keys`` and ``order`` hold the sorted keys and indices)."""
+    nx, ny, inv_width = cell_grid(batch, k)
+    return CellOrder(batch.n_replicas, (nx, ny), inv_width, batch.n_total, 2, wp.float32,
+                     batch.device)
 
 
 def cell_order(batch) -> np.ndarray:
     """(n,) storage order by replica, then cell (cells H wide, row-major)."""
-    n, dev = batch.n_total, batch.device
-    keys = wp.zeros(2 * n, dtype=wp.int32, device=dev)
-    order = wp.zeros(2 * n, dtype=wp.int32, device=dev)
-    sort_by_cell(batch.x, batch.replica, *cell_grid(batch, 1), keys, order)
-    return order.numpy()[:n].copy()
+    return cell_sorter(batch, 1).sort(batch.x, batch.replica).numpy()[:batch.n_total].copy()
 
 
 def shift_replicas(batch) -> None:
@@ -172,15 +158,14 @@ def variants(batch):
         nx, ny, inv_width = cell_grid(batch, k)
         n_cells = batch.n_replicas * nx * ny
         sx, sy = min(2 * k + 1, nx), min(2 * k + 1, ny)
-        keys = wp.zeros(2 * n, dtype=wp.int32, device=dev)
-        order = wp.zeros(2 * n, dtype=wp.int32, device=dev)
+        sorter = cell_sorter(batch, k)
         start = wp.zeros(n_cells + 1, dtype=wp.int32, device=dev)
         rho_k, rhobar_k = wp.zeros_like(rho), wp.zeros_like(rho)
 
         def cell_list(k=k, nx=nx, ny=ny, n_cells=n_cells, inv_width=inv_width, sx=sx, sy=sy,
-                      keys=keys, order=order, start=start, rho_k=rho_k, rhobar_k=rhobar_k):
-            sort_by_cell(batch.x, batch.replica, nx, ny, inv_width, keys, order)
-            wp.launch(cell_starts, n, inputs=[keys, n, n_cells, start], device=dev)
+                      sorter=sorter, start=start, rho_k=rho_k, rhobar_k=rhobar_k):
+            order = sorter.sort(batch.x, batch.replica)
+            wp.launch(cell_starts, n, inputs=[sorter.keys, n, n_cells, start], device=dev)
             wp.launch(density_cell_list, n,
                       inputs=[order, start, batch.x, batch.replica, inv_width, nx, ny, k, sx, sy,
                               batch.box_vec, h, H, rho_k, rhobar_k], device=dev)

@@ -71,16 +71,17 @@ class CellOrder:
         self._kernel = cell_key_kernel(dim, scalar)
         self._cells = wp.types.vector(dim, wp.int32)(*cells.tolist())
         self._inv_cell = inv_cell
-        # the radix sort's scratch is each array's second half
-        self._keys = wp.zeros(2 * self.n, dtype=wp.int32, device=device)
+        # the radix sort's scratch is each array's second half; after `sort` the first n
+        # entries of ``keys`` are the sorted cell keys, of ``order`` the particles in that order
+        self.keys = wp.zeros(2 * self.n, dtype=wp.int32, device=device)
         self.order = wp.zeros(2 * self.n, dtype=wp.int32, device=device)
 
     def sort(self, x: wp.array, replica: wp.array) -> wp.array:
         """The storage order by cell of the positions ``x`` ((R N,) vec): a (2 R N,) int32
         array whose first R N entries are the particles' current indices in cell order."""
         wp.launch(self._kernel, self.n, inputs=[x, replica, self._inv_cell, self._cells,
-                                               self._keys, self.order], device=self.device)
-        wp.utils.radix_sort_pairs(self._keys, self.order, self.n)
+                                               self.keys, self.order], device=self.device)
+        wp.utils.radix_sort_pairs(self.keys, self.order, self.n)
         return self.order
 
 
