@@ -8,6 +8,8 @@ script times a density-like pass (rho within h, rhobar within H, the Lucy kernel
 state (`warpvdw.studies.bench.build_batch`, cohesion set) over
 
 - the engine's HashGrid (zplanes, 3 x 3 cells of H), grid build included, against
+- the same HashGrid over cells H/2 wide (replica planes 3 cells apart: 25 occupied and 100
+  empty cells a query), against
 - a hand-written per-replica 2D cell list (the engine's cell sort, `warpvdw.engine.cell_order`,
   over cells H / k wide, cell starts, a (2k + 1)^2 stencil of cells),
   sort included, for k = 1, 2, 3,
@@ -107,6 +109,14 @@ def density_cell_list(order: wp.array(dtype=wp.int32), start: wp.array(dtype=wp.
     rhobar[i] = t
 
 
+@wp.kernel
+def plane_points(x: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32), inv_width: vec,
+                 spacing: int, points: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    points[i] = wp.vec3(x[i][0] * inv_width[0], x[i][1] * inv_width[1],
+                        float(spacing * replica[i]) + 0.5)
+
+
 def cell_grid(batch, k: int):
     """(nx, ny, inv_width): the cells of a replica, at least H / k wide along each axis."""
     cells = np.floor(batch.box / (batch.physics.H / k) + 1e-9).astype(int)
@@ -154,6 +164,23 @@ def variants(batch):
             wp.launch(density_hash_grid, n, inputs=[batch.grid.id, batch.grid.points, qr, x,
                                                     batch.box_vec, h, H, rho, rhobar], device=dev)
         out[f"HashGrid 3x3 of H, {label} order"] = (hash_grid, rho, rhobar, perm)
+    # HashGrid with cells H/2 wide: its query box is as deep in z as it is wide, so the replicas'
+    # planes are 3 cells apart (a query of 2 cells never reaches the next one) and every query
+    # visits 5 z-cells of which 4 are empty
+    nx, ny, inv_width = cell_grid(batch, 2)
+    half_grid = wp.HashGrid(nx, ny, 3 * batch.n_replicas, device=dev)
+    half_points = wp.zeros(n, dtype=wp.vec3, device=dev)
+    qr_half = float(H * max(inv_width[0], inv_width[1])) * (1.0 + 1e-6)
+    rho_half, rhobar_half = wp.zeros_like(rho), wp.zeros_like(rho)
+
+    def hash_grid_half(inv_width=inv_width):
+        wp.launch(plane_points, n, inputs=[batch.x, batch.replica, inv_width, 3, half_points],
+                  device=dev)
+        half_grid.build(half_points, 1.0)
+        wp.launch(density_hash_grid, n, inputs=[half_grid.id, half_points, qr_half, batch.x,
+                                                batch.box_vec, h, H, rho_half, rhobar_half],
+                  device=dev)
+    out["HashGrid 5x5x5 of H/2, bench order"] = (hash_grid_half, rho_half, rhobar_half, None)
     for k in (1, 2, 3):
         nx, ny, inv_width = cell_grid(batch, k)
         n_cells = batch.n_replicas * nx * ny
