@@ -16,7 +16,7 @@ def batch_of(x, v, u, T, M, mode="groups", precision="float32", physics=PHYSICS,
                  effects=effects, dt=0.02, device="cpu", precision=precision, neighbour_mode=mode)
 
 
-@pytest.mark.parametrize("mode", ["groups", "zplanes"])
+@pytest.mark.parametrize("mode", ["groups", "zplanes", "cells"])
 def test_batch_equals_each_replica_alone(mode):
     rng = np.random.default_rng(5)
     R = 4

@@ -1,10 +1,11 @@
-"""The hash-grid neighbour search finds exactly the minimum-image pairs of a brute-force search."""
+"""Every neighbour search (Warp's hash grid in two modes, the cell list of cells H/2) finds
+exactly the minimum-image pairs of a brute-force search."""
 
 import numpy as np
 import pytest
 import warp as wp
 
-from warpvdw.engine.neighbours import NeighbourGrid, find_pairs
+from warpvdw.engine.neighbours import NeighbourGrid, find_pairs, search_functions
 
 
 def brute_force_pairs(x, box, radius):
@@ -33,8 +34,8 @@ def grid_pairs(x, box, radius, mode, max_radius=None, precision=wp.float64):
     return find_pairs(grid, xs, rep, box, radius)
 
 
-@pytest.mark.parametrize("mode", ["groups", "zplanes"])
-@pytest.mark.parametrize("box", [(12.0, 12.0), (23.0, 7.3), (10.0, 10.5)])
+@pytest.mark.parametrize("mode", ["groups", "zplanes", "cells"])
+@pytest.mark.parametrize("box", [(12.0, 12.0), (23.0, 7.3), (10.0, 10.5), (6.5, 31.0)])
 def test_pairs_match_brute_force_2d(mode, box):
     rng = np.random.default_rng(1)
     box = np.array(box)
@@ -55,7 +56,7 @@ def test_edges_corners_and_shared_coordinates():
     one = np.concatenate([special, rng.random((60, 2)) * box])
     x = np.stack([one, one, one])  # three replicas sharing every coordinate
     radius = 3.0
-    for mode in ("groups", "zplanes"):
+    for mode in ("groups", "zplanes", "cells"):
         found = grid_pairs(x, box, radius, mode)
         np.testing.assert_array_equal(found, all_brute_force(x, box, radius))
     # the corner particles are neighbours of each other across the periodic faces
@@ -66,12 +67,63 @@ def test_edges_corners_and_shared_coordinates():
     assert not any((i // n) != (j // n) for i, j in found)
 
 
-def test_pairs_3d_groups_and_smaller_query_radius():
+@pytest.mark.parametrize("mode", ["groups", "cells"])
+def test_pairs_3d_and_smaller_query_radius(mode):
     rng = np.random.default_rng(3)
     box = np.array([8.0, 9.5, 11.0])
     x = rng.random((2, 120, 3)) * box
-    found = grid_pairs(x, box, 2.1, "groups", max_radius=3.9)
-    np.testing.assert_array_equal(found, all_brute_force(x, box, 2.1))
+    for radius, max_radius in ((2.1, 3.9), (3.9, 3.9)):
+        found = grid_pairs(x, box, radius, mode, max_radius=max_radius)
+        np.testing.assert_array_equal(found, all_brute_force(x, box, radius))
+
+
+def test_cells_mode_visits_5_by_5_cells_of_half_the_support():
+    """The cell list's cells are H/2 wide, so a query of radius H visits 5 x 5 of them: the
+    candidates are the particles of those cells (checked by counting them, with a box where
+    the stencil fits 6 times along x, so it is not the whole row)."""
+    from warpvdw.engine.neighbours import CELLS_PER_SUPPORT
+
+    rng = np.random.default_rng(5)
+    box, H = np.array([30.0, 12.5]), 2.5
+    grid = NeighbourGrid(1, box, H, 400, 2, wp.float64, mode="cells", device="cpu")
+    assert CELLS_PER_SUPPORT == 2 and grid.cells.tolist() == [24, 10]
+    x = rng.random((400, 2)) * box
+    xs = wp.array(x, dtype=wp.vec2d, device="cpu")
+    grid.build(xs, wp.zeros(400, dtype=wp.int32, device="cpu"))
+    cell = np.floor(x / grid.cell_width).astype(int)
+    start = grid.cell_list.start.numpy()
+    order = grid.cell_list.order.numpy()[:400]
+    for c in range(24 * 10):        # each cell's range holds exactly its particles
+        members = set(order[start[c]:start[c + 1]])
+        assert members == set(np.nonzero(cell[:, 1] * 24 + cell[:, 0] == c)[0])
+    got = np.zeros(400, dtype=np.int32)
+    counts = wp.zeros(400, dtype=wp.int32, device="cpu")
+    wp.launch(_count_candidates, 400, inputs=[grid.id, grid.points, grid.query_radius(H), counts],
+              device="cpu")
+    got = counts.numpy()
+    for i in range(400):
+        p = grid.points.numpy()[i]
+        cx = np.arange(np.floor(p[0] - 2.0), np.floor(p[0] + 2.0) + 1).astype(int) % 24
+        cy = np.arange(np.floor(p[1] - 2.0), np.floor(p[1] + 2.0) + 1).astype(int) % 10
+        assert len(cx) == 5 and len(cy) == 5
+        assert got[i] == np.sum(np.isin(cell[:, 0], cx) & np.isin(cell[:, 1], cy)), i
+    # 25 cells of (H/2)^2 hold about 25/36 of the 3 x 3 cells of H a HashGrid query visits
+    assert 0.6 < got.mean() / (9 * H * H * 400 / box.prod()) < 0.8
+
+
+_cells = search_functions("cells")
+
+
+@wp.kernel(enable_backward=False)
+def _count_candidates(grid: _cells.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
+                      counts: wp.array(dtype=wp.int32)):
+    i = wp.tid()
+    query = _cells.begin(grid, points[i], qr, 0)
+    j = int(0)
+    c = int(0)
+    while _cells.advance(grid, query, j):
+        c += 1
+    counts[i] = c
 
 
 def test_box_too_small_is_rejected():
@@ -98,4 +150,4 @@ def test_cell_width_benchmark_variants_give_the_grid_sums(capsys):
     for shape in ("2x64", "2x1024"):
         assert cell_width.main(["--shape", shape, "--repeats", "1", "--mean-density", "0.6"]) == 0
         out = capsys.readouterr().out
-        assert out.count("max rel. diff") == 5 and "MISMATCH" not in out
+        assert out.count("max rel. diff") == 7 and "MISMATCH" not in out

@@ -64,7 +64,7 @@ def compare(got, want, what, tol):
     assert err <= tol * scale, f"{what}: max error {err:.3e} vs scale {scale:.3e}"
 
 
-def run_case(dim, case, precision):
+def run_case(dim, case, precision, mode="auto", neighbour_list=True):
     phys_over, eff_over, extra = CASES[case]
     h, H = (2.5, 5.0) if dim == 2 else (2.0, 4.0)
     if case.endswith("adaptive") or case == "adaptive_h":
@@ -74,7 +74,8 @@ def run_case(dim, case, precision):
     x, v, u, m, box = configuration(dim)
     M = np.array([1.5, 0.7])
     batch = Batch(x, v, u, masses=m, box=box, target_temperature=1.0, gradient_coefficient=M,
-                  physics=physics, effects=effects, device="cpu", precision=precision)
+                  physics=physics, effects=effects, device="cpu", precision=precision,
+                  neighbour_mode=mode, neighbour_list=neighbour_list)
     got = batch.evaluate_rates()
     # float32: the sums over ~50 neighbours cancel to a few 1e-5 of the largest term
     tol = 1e-10 if precision == "float64" else 1e-4
@@ -110,6 +111,27 @@ def test_rates_match_reference_2d_float32(case):
                                   "isotropic"])
 def test_rates_match_reference_3d_float64(case):
     run_case(3, case, "float64")
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_cells_mode_rates_match_reference_2d_float64(case):
+    """The cell list of cells H/2 (`neighbour_mode="cells"`) through every pass."""
+    run_case(2, case, "float64", mode="cells")
+
+
+@pytest.mark.parametrize("case", ["cohesion", "all", "isotropic", "adaptive_h"])
+def test_cells_mode_rates_match_reference_3d_float64(case):
+    run_case(3, case, "float64", mode="cells")
+
+
+@pytest.mark.parametrize("dim, case", [(2, "all"), (2, "isotropic_adaptive"), (3, "all")])
+def test_cells_mode_without_the_neighbour_list(dim, case):
+    """Every later pass then searches the cells itself."""
+    run_case(dim, case, "float64", mode="cells", neighbour_list=False)
+
+
+def test_cells_mode_float32():
+    run_case(2, "all", "float32", mode="cells")
 
 
 @pytest.mark.parametrize("effects, fused", [

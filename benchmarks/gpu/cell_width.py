@@ -10,6 +10,8 @@ state (`warpvdw.studies.bench.build_batch`, cohesion set) over
 - the engine's HashGrid (zplanes, 3 x 3 cells of H), grid build included, against
 - the same HashGrid over cells H/2 wide (replica planes 3 cells apart: 25 occupied and 100
   empty cells a query), against
+- the engine's ``cells`` neighbour mode (`warpvdw.engine.neighbours`: 5 x 5 cells of H/2
+  through the query cursor every pass shares), against
 - a hand-written per-replica 2D cell list (the engine's cell sort, `warpvdw.engine.cell_order`,
   over cells H / k wide, cell starts, a (2k + 1)^2 stencil of cells),
   sort included, for k = 1, 2, 3,
@@ -36,7 +38,7 @@ import warp as wp
 
 from warpvdw.engine.cell_order import CellOrder
 from warpvdw.engine.kernels import lucy
-from warpvdw.engine.neighbours import periodic_functions
+from warpvdw.engine.neighbours import NeighbourGrid, cell_starts, periodic_functions, search_functions
 from warpvdw.studies.bench import build_batch, parse_shape
 
 vec = wp.vec2
@@ -71,19 +73,25 @@ def density_hash_grid(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: floa
     rhobar[i] = t
 
 
-@wp.kernel
-def cell_starts(keys: wp.array(dtype=wp.int32), n: int, n_cells: int,
-                start: wp.array(dtype=wp.int32)):
-    p = wp.tid()
-    key = keys[p]
-    previous = int(-1)
-    if p > 0:
-        previous = keys[p - 1]
-    for c in range(previous + 1, key + 1):
-        start[c] = p
-    if p == n - 1:
-        for c in range(key + 1, n_cells + 1):
-            start[c] = n
+cells_search = search_functions("cells")
+
+
+@wp.kernel(enable_backward=False)
+def density_engine_cells(grid: cells_search.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
+                         x: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32), box: vec,
+                         h: float, H: float, rho: wp.array(dtype=float),
+                         rhobar: wp.array(dtype=float)):
+    tid = wp.tid()
+    i = cells_search.point_id(grid, tid)
+    xi = x[i]
+    s = float(0.0)
+    t = float(0.0)
+    query = cells_search.begin(grid, points[i], qr, replica[i])
+    j = int(0)
+    while cells_search.advance(grid, query, j):
+        s, t = density_pair(xi, x[j], box, h, H, s, t)
+    rho[i] = s
+    rhobar[i] = t
 
 
 @wp.kernel
@@ -181,6 +189,19 @@ def variants(batch):
                                                 batch.box_vec, h, H, rho_half, rhobar_half],
                   device=dev)
     out["HashGrid 5x5x5 of H/2, bench order"] = (hash_grid_half, rho_half, rhobar_half, None)
+    # the engine's "cells" mode (warpvdw.engine.neighbours), 5 x 5 cells of H/2, its query a
+    # cursor (begin / advance) that every pass shares
+    cells = NeighbourGrid(batch.n_replicas, batch.box, H, n, 2, wp.float32, mode="cells",
+                          device=dev)
+    qr_cells = cells.query_radius(H)
+    rho_cells, rhobar_cells = wp.zeros_like(rho), wp.zeros_like(rho)
+
+    def engine_cells():
+        cells.build(batch.x, batch.replica)
+        wp.launch(density_engine_cells, n, inputs=[cells.id, cells.points, qr_cells, batch.x,
+                                                   batch.replica, batch.box_vec, h, H, rho_cells,
+                                                   rhobar_cells], device=dev)
+    out["engine cells mode, 5x5 of H/2"] = (engine_cells, rho_cells, rhobar_cells, None)
     for k in (1, 2, 3):
         nx, ny, inv_width = cell_grid(batch, k)
         n_cells = batch.n_replicas * nx * ny
@@ -223,8 +244,10 @@ def main(argv=None) -> int:
     print("command: python benchmarks/gpu/cell_width.py " + " ".join(sys.argv[1:]))
     print(f"device:  {args.device} ({wp.get_device(args.device).name}), warp {wp.__version__}, float32")
     for density in args.mean_density:
+        # particles of mass <= 1 at a mass density <= 1: a valid state at any number density
+        mass = min(1.0, 1.0 / density)
         batch = build_batch(R, N, "cohesion", "verlet", "float32", args.device,
-                            mean_density=density)
+                            mean_density=density * mass, mass=mass)
         shift_replicas(batch)
         nbrs = np.pi * batch.physics.H ** 2 * density
         print(f"{R} x {N}, mean density {density:g} (~{nbrs:.0f} neighbours within H):")

@@ -1,15 +1,29 @@
 #!/usr/bin/env bash
-# One GPU call, ready for the next session (warp and the wheels staged as in
-# ../shared/gpu/README.md; written 2026-12-16, not yet run):
-# the neighbour list off/on and the particles in the bench's random order / sorted into cell
-# order every 100 steps, side by side with the profile, and bytes a particle (issue 16).
+# One GPU call (warp and the wheels staged as in ../shared/gpu/README.md), issue 16:
+# the neighbour search modes (zplanes: Warp's HashGrid, cells H wide; cells: the engine's cell
+# list, cells H/2 wide) with the particles in the bench's random order and sorted into cell
+# order every 100 steps, with the profile; the neighbour list off; a liquid-like neighbour count
+# (m = 0.25, ~530 within H); bytes a particle; the density pass alone over each cell width.
+# With a copy of an older tree's warpvdw/ in .old_tree/ (carried), its bench runs first, in
+# the same call, for a before/after on one card.
 set -u
 export PYTHONPATH=/tmp/site:$PWD
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
+quiet() { grep -v '^Warp\|^Module\|^   CUDA\|^   Devices\|^   Kernel cache\|^     "\|^     /'; }
+if [ -d .old_tree/warpvdw ]; then
+  (cd .old_tree && PYTHONPATH=/tmp/site:$PWD python3 -m warpvdw bench --device cuda \
+    --shapes 256x4096 --effects full cohesion --steps 30 2>&1 | quiet | tee "$OUT/bench_old.txt")
+fi
 python3 -m warpvdw bench --device cuda --shapes 256x4096 --effects full cohesion \
-  --neighbour-lists off on --cell-orders 0 100 --steps 30 --profile --out "$OUT/bench_list.jsonl" 2>&1 \
-  | grep -v "^Warp\|^Module" | tee "$OUT/bench_list.txt"
+  --neighbour-modes zplanes cells --cell-orders 0 100 --steps 30 --profile \
+  --out "$OUT/bench_modes.jsonl" 2>&1 | quiet | tee "$OUT/bench_modes.txt"
+python3 -m warpvdw bench --device cuda --shapes 256x4096 --effects full cohesion \
+  --neighbour-modes zplanes cells --neighbour-lists off --cell-orders 100 --steps 30 \
+  --out "$OUT/bench_modes.jsonl" 2>&1 | quiet | tee -a "$OUT/bench_modes.txt"
+python3 -m warpvdw bench --device cuda --shapes 64x4096 --effects full cohesion --mass 0.25 \
+  --mean-densities 1.7 --neighbour-modes zplanes cells --cell-orders 100 --steps 20 \
+  --out "$OUT/bench_modes.jsonl" 2>&1 | quiet | tee -a "$OUT/bench_modes.txt"
 python3 benchmarks/memory.py --device cuda --shape 64x4096 --effects full cohesion 2>&1 \
-  | grep -v "^Warp\|^Module" | tee "$OUT/memory.txt"
+  | quiet | tee "$OUT/memory.txt"
 python3 benchmarks/gpu/cell_width.py --device cuda --shape 256x4096 --mean-density 0.6 9.2 2>&1 \
-  | grep -v "^Warp\|^Module" | tee "$OUT/cell_width.txt"
+  | quiet | tee "$OUT/cell_width.txt"

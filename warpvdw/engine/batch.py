@@ -89,8 +89,11 @@ class Batch:
         dt: time step.
         device: ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or None for the default.
         precision: ``"float32"`` or ``"float64"``.
-        neighbour_mode: ``"groups"``, ``"zplanes"`` (2D only) or ``"auto"`` (zplanes in 2D,
-            measured 1.4-1.8x faster on an H100 (BENCHMARKS.md); groups in 3D).
+        neighbour_mode: ``"groups"``, ``"zplanes"`` (2D only), ``"cells"`` (a cell list of
+            cells half the largest support wide, 5^d of them a query) or ``"auto"`` (zplanes
+            in 2D, measured 1.4-1.8x faster than groups on an H100 (BENCHMARKS.md); groups in
+            3D); `warpvdw.engine.neighbours`. The rates are the same but for the order of
+            their sums.
         graph_capture: record one step as a CUDA graph and replay it (fewer launches; default:
             on for CUDA devices, off on the CPU). The trajectory is the same either way.
         neighbour_list: the density pass lists each particle's neighbours for the later passes

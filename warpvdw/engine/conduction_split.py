@@ -30,7 +30,7 @@ import functools
 import warp as wp
 
 from warpvdw.engine.kernels import lucy
-from warpvdw.engine.neighbours import periodic_functions, query_function
+from warpvdw.engine.neighbours import periodic_functions, search_functions
 from warpvdw.engine.terms import adaptive_h, cohesion, conduction
 
 
@@ -44,7 +44,7 @@ def stage_kernel(dim: int, scalar, mode: str, with_cohesion: bool, adaptive: boo
     vec = wp.types.vector(dim, scalar)
     _, kernel_f = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
-    neighbours = query_function(mode)
+    search = search_functions(mode)
     pair_lengths = adaptive_h.funcs(dim, scalar, adaptive)
     heat_pair = conduction.funcs(dim, scalar)
     cohesive_temperature = cohesion.funcs(dim, scalar, scalar, False)["temperature"]
@@ -59,7 +59,7 @@ def stage_kernel(dim: int, scalar, mode: str, with_cohesion: bool, adaptive: boo
             return u / kb
 
     @wp.kernel(enable_backward=False, module="unique")
-    def rkl2_stage(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+    def rkl2_stage(grid: search.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
                    x: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
                    status: wp.array(dtype=wp.int32), mass: wp.array(dtype=scalar), box: vec,
                    h0: scalar, H0: scalar, hs: wp.array(dtype=scalar),
@@ -70,7 +70,7 @@ def stage_kernel(dim: int, scalar, mode: str, with_cohesion: bool, adaptive: boo
                    temperature: wp.array(dtype=scalar), mu: scalar, nu: scalar, mu_t: scalar,
                    gamma_t: scalar, first: int, last: int):
         tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
+        i = search.point_id(grid, tid)
         r = replica[i]
         if status[r] != 0:
             return
@@ -78,7 +78,9 @@ def stage_kernel(dim: int, scalar, mode: str, with_cohesion: bool, adaptive: boo
         rho_i = rho[i]
         T_i = temperature_of(y_prev[i], rhobar[i], a, kb)
         du = zero
-        for j in neighbours(grid, points[i], qr, r):
+        query = search.begin(grid, points[i], qr, r)
+        j = int(0)
+        while search.advance(grid, query, j):
             if j == i:
                 continue
             d = min_image(xi - x[j], box)

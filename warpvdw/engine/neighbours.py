@@ -1,27 +1,42 @@
-"""One `wp.HashGrid` for a whole batch of periodic replicas.
+"""The neighbour search of a whole batch of periodic replicas: one grid over all particles.
 
-Particles are hashed in *grid coordinates*: each periodic axis of length L_a is cut into
-n_a = floor(L_a / r_max) cells of width L_a / n_a >= r_max, and a particle's grid coordinate is
-x_a / (L_a / n_a), so the grid's cell width is 1 and its dimension along a is n_a. Hash cells
-wrap modulo the grid dimensions, so a query near one face visits the cells at the opposite face:
-the grid finds periodic neighbours and the pair kernels apply the minimum image. A query never
-visits a cell twice (Warp caps the range at one pass per axis), so no pair is counted twice as
-long as every box length is at least 2 r_max.
+Particles are placed in *grid coordinates*: each periodic axis of length L_a is cut into n_a
+cells of width L_a / n_a, and a particle's grid coordinate is x_a / (L_a / n_a), so a cell is
+1 wide and the grid is n_a cells long along a. Cells wrap modulo the grid's dimensions, so a
+query near one face visits the cells at the opposite face: the grid finds periodic neighbours
+and the pair kernels apply the minimum image. A query visits the cells that its box
+[p - radius, p + radius] touches along each axis, never a cell twice (the range is capped at
+one pass per axis), so no pair is counted twice as long as every box length is at least
+2 r_max.
 
-Replicas are kept apart in one of two ways:
-- ``"groups"`` (any dimension): the replica index is the grid's group id (Warp >= 1.16) and each
-  query passes its replica, so it only visits that replica's points;
-- ``"zplanes"`` (2D only): replica r sits on grid z-plane 2r + 1/2 of a grid with 2R z cells, so
-  a query of radius <= 1 cell never reaches a neighbouring replica's plane.
+The modes (`NEIGHBOUR_MODES`):
+- ``"groups"`` (any dimension): Warp's `wp.HashGrid`, cells r_max wide (3^d a query); the
+  replica index is the grid's group id (Warp >= 1.16) and each query passes its replica, so it
+  only visits that replica's points (a binary search of each cell's points for the group);
+- ``"zplanes"`` (2D only): the HashGrid, cells r_max wide; replica r sits on grid z-plane
+  2r + 1/2 of a grid with 2R z cells, so a query of radius <= 1 cell never reaches a
+  neighbouring replica's plane (the 2D default);
+- ``"cells"`` (any dimension): a cell list of this module, cells r_max / 2 wide
+  (`CELLS_PER_SUPPORT`): the particles are sorted by (replica, cell) with a radix sort and each
+  cell's range found by `cell_starts`, and a query visits 5^d cells of its own replica, 6.25 r^2
+  of area in 2D for the 9 r^2 of 3 x 3 cells r wide (about 30 % fewer candidates, 42 % in 3D).
+  Warp's HashGrid cannot do this for a batch: its query box is as deep in the replica axis as
+  it is wide (`benchmarks/gpu/cell_width.py`).
+
+The kernels are written once for every mode through `search_functions`: the grid argument's
+type, the particle of a thread, and a query iterated as ``while advance(grid, query, j)``.
 """
 
 
 import functools
+from types import SimpleNamespace
 
 import numpy as np
 import warp as wp
 
-NEIGHBOUR_MODES = ("groups", "zplanes")
+NEIGHBOUR_MODES = ("groups", "zplanes", "cells")
+#: In the ``cells`` mode, cells per largest support radius along each axis.
+CELLS_PER_SUPPORT = 2
 
 
 @functools.lru_cache(maxsize=None)
@@ -45,20 +60,178 @@ def periodic_functions(dim: int, scalar):
     return min_image, wrap
 
 
+@wp.struct
+class CellList:
+    """The ``cells`` mode's grid as the kernels see it: ``order`` ((2 n,) int32; its first n
+    entries are the particles sorted by replica-major, row-major cell, the rest is the radix
+    sort's scratch), ``start`` ((R C + 1,) int32: cell c's particles are order[start[c]:
+    start[c + 1]]), the cells ``nx``, ``ny``, ``nz`` of one replica (nz = 1 in 2D)."""
+    order: wp.array(dtype=wp.int32)
+    start: wp.array(dtype=wp.int32)
+    nx: int
+    ny: int
+    nz: int
+
+
+@wp.struct
+class CellQuery:
+    """A query's position in the ``cells`` mode: its cell box [x0, x1] x [y0, y1] x [z0, z1]
+    (unwrapped cell coordinates), the current cell (x, y, z) of replica cells from ``base``,
+    and the current candidate p of that cell's range [p, end)."""
+    x0: int
+    x1: int
+    y0: int
+    y1: int
+    z1: int
+    x: int
+    y: int
+    z: int
+    base: int
+    p: int
+    end: int
+
+
+@wp.func
+def _wrap_cell(c: int, n: int) -> int:
+    w = c % n
+    if w < 0:
+        w += n
+    return w
+
+
+@wp.func
+def _last_cell(first: int, last: int, n: int) -> int:
+    # one pass per axis at most, as Warp's HashGrid: no cell is visited twice
+    if last - first >= n:
+        return first + n - 1
+    return last
+
+
+@wp.func
+def _cell(grid: CellList, base: int, x: int, y: int, z: int) -> int:
+    return base + (_wrap_cell(z, grid.nz) * grid.ny + _wrap_cell(y, grid.ny)) * grid.nx \
+        + _wrap_cell(x, grid.nx)
+
+
+@wp.func
+def cells_point_id(grid: CellList, tid: int) -> int:
+    """The particle of thread ``tid``: threads run in cell order."""
+    return grid.order[tid]
+
+
+@wp.func
+def cells_begin(grid: CellList, point: wp.vec3, radius: float, r: int) -> CellQuery:
+    """The query of the cells that the box [point - radius, point + radius] (grid
+    coordinates) touches in replica r."""
+    q = CellQuery()
+    q.x0 = int(wp.floor(point[0] - radius))
+    q.y0 = int(wp.floor(point[1] - radius))
+    z0 = int(wp.floor(point[2] - radius))
+    q.x1 = _last_cell(q.x0, int(wp.floor(point[0] + radius)), grid.nx)
+    q.y1 = _last_cell(q.y0, int(wp.floor(point[1] + radius)), grid.ny)
+    q.z1 = _last_cell(z0, int(wp.floor(point[2] + radius)), grid.nz)
+    q.x = q.x0
+    q.y = q.y0
+    q.z = z0
+    q.base = r * grid.nx * grid.ny * grid.nz
+    c = _cell(grid, q.base, q.x, q.y, q.z)
+    q.p = grid.start[c]
+    q.end = grid.start[c + 1]
+    return q
+
+
+@wp.func
+def cells_advance(grid: CellList, q: wp.ref[CellQuery], j: wp.ref[int]) -> bool:
+    """Next candidate: writes it to j and returns True, or False when the query is done."""
+    while q.p >= q.end:
+        q.x += 1
+        if q.x > q.x1:
+            q.x = q.x0
+            q.y += 1
+            if q.y > q.y1:
+                q.y = q.y0
+                q.z += 1
+                if q.z > q.z1:
+                    return False
+        c = _cell(grid, q.base, q.x, q.y, q.z)
+        q.p = grid.start[c]
+        q.end = grid.start[c + 1]
+    j = grid.order[q.p]
+    q.p += 1
+    return True
+
+
+@wp.func
+def hash_point_id(grid: wp.uint64, tid: int) -> int:
+    """The particle of thread ``tid``: threads run in the hash grid's cell order."""
+    return wp.hash_grid_point_id(grid, tid)
+
+
+# Warp's builtin advances its query in place; a @wp.func would advance a copy of it
+@wp.func_native("return wp::hash_grid_query_next(query, j);")
+def hash_advance(grid: wp.uint64, query: wp.ref[wp.HashGridQuery], j: wp.ref[int]) -> bool:
+    """Next candidate of a hash-grid query: writes it to j, or returns False when done."""
+    ...
+
+
 @functools.lru_cache(maxsize=None)
-def query_function(mode: str):
-    """Warp function ``neighbours(grid, point, radius, replica)``: the hash-grid query of one
-    particle's candidates in ``mode`` (`NEIGHBOUR_MODES`; the replica is the group id in
-    "groups" and unused in "zplanes"), iterated as ``for j in neighbours(...)``."""
+def search_functions(mode: str) -> SimpleNamespace:
+    """The neighbour search of ``mode`` (`NEIGHBOUR_MODES`) for a kernel: ``grid_t`` (the type
+    of the kernel's ``grid`` argument, `NeighbourGrid.id`), ``point_id(grid, tid)`` (the
+    particle of thread tid), ``begin(grid, point, radius, replica)`` (a query of one
+    particle's candidates; ``point`` in grid coordinates, `NeighbourGrid.points`) and
+    ``advance(grid, query, j)``. A kernel visits the candidates j of particle i as
+
+        query = begin(grid, points[i], qr, r)
+        j = int(0)
+        while advance(grid, query, j):
+            ...
+
+    (the candidates include i itself and particles up to a cell beyond the radius)."""
+    if mode not in NEIGHBOUR_MODES:
+        raise ValueError(f"neighbour_mode: got {mode!r}; allowed: {NEIGHBOUR_MODES}")
+    if mode == "cells":
+        return SimpleNamespace(grid_t=CellList, point_id=cells_point_id, begin=cells_begin,
+                               advance=cells_advance)
     grouped = mode == "groups"
 
     @wp.func
-    def neighbours(grid: wp.uint64, point: wp.vec3, radius: float, r: int):
+    def begin(grid: wp.uint64, point: wp.vec3, radius: float, r: int):
         if wp.static(grouped):
             return wp.hash_grid_query(grid, point, radius, r)
         return wp.hash_grid_query(grid, point, radius)
 
-    return neighbours
+    return SimpleNamespace(grid_t=wp.uint64, point_id=hash_point_id, begin=begin,
+                           advance=hash_advance)
+
+
+@wp.kernel(enable_backward=False)
+def _cell_keys(points: wp.array(dtype=wp.vec3), replica: wp.array(dtype=wp.int32), nx: int,
+               ny: int, nz: int, keys: wp.array(dtype=wp.int32), order: wp.array(dtype=wp.int32)):
+    # the cell of a point as a query computes it (floor, then wrap), from the same float32 point
+    i = wp.tid()
+    p = points[i]
+    c = (_wrap_cell(int(wp.floor(p[2])), nz) * ny + _wrap_cell(int(wp.floor(p[1])), ny)) * nx \
+        + _wrap_cell(int(wp.floor(p[0])), nx)
+    keys[i] = replica[i] * nx * ny * nz + c
+    order[i] = i
+
+
+@wp.kernel(enable_backward=False)
+def cell_starts(keys: wp.array(dtype=wp.int32), n: int, n_cells: int,
+                start: wp.array(dtype=wp.int32)):
+    """From the sorted keys ``keys[:n]`` (cell indices), ``start`` ((n_cells + 1,)): cell c's
+    entries are [start[c], start[c + 1]), empty cells included. One thread per entry."""
+    p = wp.tid()
+    key = keys[p]
+    previous = int(-1)
+    if p > 0:
+        previous = keys[p - 1]
+    for c in range(previous + 1, key + 1):
+        start[c] = p
+    if p == n - 1:
+        for c in range(key + 1, n_cells + 1):
+            start[c] = n
 
 
 @functools.lru_cache(maxsize=None)
@@ -83,7 +256,7 @@ def _grid_coordinate_kernel(dim: int, scalar, zplanes: bool):
 
 
 class NeighbourGrid:
-    """Hash grid over all particles of a batch.
+    """The neighbour grid over all particles of a batch (module docstring).
 
     Args:
         n_replicas: number of replicas R.
@@ -91,8 +264,13 @@ class NeighbourGrid:
         max_radius: largest support radius any pair kernel queries.
         n_particles: total particle count (all replicas).
         dim, scalar: spatial dimension and Warp float type of the positions.
-        mode: ``"groups"`` or ``"zplanes"`` (2D only), see the module docstring.
+        mode: one of `NEIGHBOUR_MODES` (``"zplanes"`` 2D only), see the module docstring.
         device: Warp device.
+
+    Attributes:
+        cells: (d,) cells along each axis of a replica; cell_width: (d,) their widths.
+        points: (n,) vec3 float32, the particles' grid coordinates at the last `build`.
+        id: what the kernels take as ``grid`` (`search_functions`).
     """
 
     def __init__(self, n_replicas: int, box, max_radius: float, n_particles: int, dim: int, scalar,
@@ -101,7 +279,8 @@ class NeighbourGrid:
         if mode not in NEIGHBOUR_MODES:
             raise ValueError(f"neighbour_mode: got {mode!r}; allowed: {NEIGHBOUR_MODES}")
         if mode == "zplanes" and dim != 2:
-            raise ValueError("neighbour_mode: 'zplanes' stacks 2D replicas; use 'groups' in 3D")
+            raise ValueError("neighbour_mode: 'zplanes' stacks 2D replicas; use 'groups' or "
+                             "'cells' in 3D")
         if box.shape != (dim,):
             raise ValueError(f"box: expected {dim} lengths, got shape {box.shape}")
         if np.any(box < 2.0 * max_radius):
@@ -111,10 +290,27 @@ class NeighbourGrid:
         self.dim = dim
         self.mode = mode
         self.device = device
+        self.n = int(n_particles)
         self.max_radius = float(max_radius)
-        self.cells = np.maximum(1, np.floor(box / max_radius + 1e-9)).astype(int)
+        per_support = CELLS_PER_SUPPORT if mode == "cells" else 1
+        self.cells = np.maximum(1, np.floor(box * per_support / max_radius + 1e-9)).astype(int)
         self.cell_width = box / self.cells
         self.inv_cell = wp.types.vector(dim, scalar)(*(1.0 / self.cell_width))
+        self.points = wp.zeros(n_particles, dtype=wp.vec3, device=device)
+        self._to_grid = _grid_coordinate_kernel(dim, scalar, mode == "zplanes")
+        if mode == "cells":
+            nx, ny, nz = (*(int(c) for c in self.cells), 1)[:3]
+            self.n_cells = n_replicas * nx * ny * nz
+            if self.n_cells >= 2**31 - 1:
+                raise ValueError(f"neighbour_mode 'cells': {n_replicas} replicas x "
+                                 f"{nx * ny * nz} cells overflow its 32-bit cell keys")
+            self._keys = wp.zeros(2 * self.n, dtype=wp.int32, device=device)
+            self.cell_list = CellList()
+            self.cell_list.order = wp.zeros(2 * self.n, dtype=wp.int32, device=device)
+            self.cell_list.start = wp.zeros(self.n_cells + 1, dtype=wp.int32, device=device)
+            self.cell_list.nx, self.cell_list.ny, self.cell_list.nz = nx, ny, nz
+            self.grid_dims = (nx, ny, nz)
+            return
         if mode == "zplanes":
             dims = (int(self.cells[0]), int(self.cells[1]), 2 * n_replicas)
         elif dim == 2:
@@ -124,42 +320,47 @@ class NeighbourGrid:
         self.grid_dims = dims
         self.grid = wp.HashGrid(*dims, device=device)
         self.grid.reserve(n_particles, with_groups=(mode == "groups"))
-        self.points = wp.zeros(n_particles, dtype=wp.vec3, device=device)
-        self._to_grid = _grid_coordinate_kernel(dim, scalar, mode == "zplanes")
 
     def query_radius(self, radius: float) -> float:
         """A physical radius in grid units (conservative along the axis with the finest cells)."""
         return float(radius / self.cell_width.min()) * (1.0 + 1e-6)
 
     def build(self, x: wp.array, replica: wp.array) -> None:
-        """Hash the positions ``x`` ((N,) vec) of replicas ``replica`` ((N,) int32)."""
+        """Grid the positions ``x`` ((N,) vec) of replicas ``replica`` ((N,) int32)."""
         wp.launch(self._to_grid, dim=x.shape[0], inputs=[x, replica, self.inv_cell, self.points],
                   device=self.device)
-        self.grid.build(self.points, 1.0, groups=replica if self.mode == "groups" else None)
+        if self.mode != "cells":
+            self.grid.build(self.points, 1.0, groups=replica if self.mode == "groups" else None)
+            return
+        cl = self.cell_list
+        wp.launch(_cell_keys, dim=self.n, inputs=[self.points, replica, cl.nx, cl.ny, cl.nz,
+                                                  self._keys, cl.order], device=self.device)
+        wp.utils.radix_sort_pairs(self._keys, cl.order, self.n)
+        wp.launch(cell_starts, dim=self.n, inputs=[self._keys, self.n, self.n_cells, cl.start],
+                  device=self.device)
 
     @property
     def id(self):
-        return self.grid.id
+        return self.cell_list if self.mode == "cells" else self.grid.id
 
 
 @functools.lru_cache(maxsize=None)
-def _pair_kernels(dim: int, scalar, grouped: bool):
+def _pair_kernels(dim: int, scalar, mode: str):
     vec = wp.types.vector(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
+    search = search_functions(mode)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def pairs(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float, x: wp.array(dtype=vec),
-              replica: wp.array(dtype=wp.int32), box: vec, radius: scalar, count_only: int,
-              offsets: wp.array(dtype=wp.int32), counts: wp.array(dtype=wp.int32),
+    def pairs(grid: search.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
+              x: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32), box: vec, radius: scalar,
+              count_only: int, offsets: wp.array(dtype=wp.int32), counts: wp.array(dtype=wp.int32),
               neighbours: wp.array(dtype=wp.int32)):
         i = wp.tid()
         r = replica[i]
-        if wp.static(grouped):
-            query = wp.hash_grid_query(grid, points[i], qr, r)
-        else:
-            query = wp.hash_grid_query(grid, points[i], qr)
+        query = search.begin(grid, points[i], qr, r)
+        j = int(0)
         c = int(0)
-        for j in query:
+        while search.advance(grid, query, j):
             if j != i:
                 d = min_image(x[i] - x[j], box)
                 if wp.dot(d, d) < radius * radius:
@@ -179,7 +380,7 @@ def find_pairs(grid: NeighbourGrid, x: wp.array, replica: wp.array, box, radius:
         raise ValueError(f"radius {radius} exceeds the grid's max_radius {grid.max_radius}")
     n = x.shape[0]
     scalar = x.dtype._wp_scalar_type_
-    kernel = _pair_kernels(grid.dim, scalar, grid.mode == "groups")
+    kernel = _pair_kernels(grid.dim, scalar, grid.mode)
     grid.build(x, replica)
     box_vec = wp.types.vector(grid.dim, scalar)(*np.asarray(box, dtype=float))
     counts = wp.zeros(n, dtype=wp.int32, device=grid.device)

@@ -27,7 +27,7 @@ import warp as wp
 
 from warpvdw.engine.kernels import lucy
 from warpvdw.engine.neighbour_list import list_slot, listed_length, listed_neighbour
-from warpvdw.engine.neighbours import periodic_functions, query_function
+from warpvdw.engine.neighbours import periodic_functions, search_functions
 from warpvdw.engine.physics import Effects
 from warpvdw.engine.terms import (
     adaptive_h,
@@ -95,7 +95,7 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool
     vec = t.vec
     kernel_w, _ = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
-    neighbours = query_function(mode)
+    search = search_functions(mode)
     pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
     coh = cohesion.funcs(dim, scalar, t.stress_t, effects.tensor_stress)
     cohesive_density, fused_pair, fused_rates = coh["density"], coh["fused_pair"], coh["fused_rates"]
@@ -104,7 +104,7 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool
     zero = scalar(0.0)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def density(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+    def density(grid: search.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
                 x: wp.array(dtype=vec), v: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
                 status: wp.array(dtype=wp.int32), mass: wp.array(dtype=scalar), box: vec,
                 h0: scalar, H0: scalar, hs: wp.array(dtype=scalar), a: scalar,
@@ -113,7 +113,7 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool
                 nbr: wp.array(dtype=wp.int32), nbr_count: wp.array(dtype=wp.int32),
                 capacity: int, list_radius: scalar):
         tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
+        i = search.point_id(grid, tid)
         r = replica[i]
         if status[r] != 0:
             return
@@ -125,7 +125,9 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool
             vi = v[i]
             grad_sum = vec()
             work = zero
-        for j in neighbours(grid, points[i], qr, r):
+        query = search.begin(grid, points[i], qr, r)
+        j = int(0)
+        while search.advance(grid, query, j):
             d = min_image(xi - x[j], box)
             rr = wp.dot(d, d)
             if wp.static(listed):
@@ -164,7 +166,7 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
     vec, mat, stress_t = t.vec, t.mat, t.stress_t
     _, kernel_f = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
-    neighbours = query_function(mode)
+    search = search_functions(mode)
     pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
     pressure, sound, _, _ = repulsion.funcs(dim, scalar, stress_t, effects.tensor_stress)
     cohesive_temperature = cohesion.funcs(dim, scalar, stress_t, effects.tensor_stress)["temperature"]
@@ -195,7 +197,7 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
         return G, g, lap
 
     @wp.kernel(enable_backward=False, module="unique")
-    def stress(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+    def stress(grid: search.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
                x: wp.array(dtype=vec), v: wp.array(dtype=vec), u: wp.array(dtype=scalar),
                replica: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
                mass: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar,
@@ -208,7 +210,7 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
                lap_rhobar: wp.array(dtype=scalar), nbr: wp.array(dtype=wp.int32),
                nbr_count: wp.array(dtype=wp.int32), capacity: int):
         tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
+        i = search.point_id(grid, tid)
         r = replica[i]
         if status[r] != 0:
             return
@@ -234,7 +236,9 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
                 G, g, lap = gradient_pair(G, g, lap, i, listed_neighbour(nbr, nbr_count, c, tid),
                                           xi, vi, rb_i, x, v, mass, rho, rhobar, hs, box, h0, H0)
             if count < 0:
-                for j in neighbours(grid, points[i], qr, r):
+                query = search.begin(grid, points[i], qr, r)
+                j = int(0)
+                while search.advance(grid, query, j):
                     G, g, lap = gradient_pair(G, g, lap, i, j, xi, vi, rb_i, x, v, mass, rho,
                                               rhobar, hs, box, h0, H0)
             ident = wp.identity(n=wp.static(dim), dtype=scalar)
@@ -320,7 +324,7 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
     """Pass 3: every term adds its pair contribution to dv/dt and du/dt, in a fixed order
     (over the density pass's neighbour list when ``listed``)."""
     vec, stress_t = t.vec, t.stress_t
-    neighbours = query_function(mode)
+    search = search_functions(mode)
     fused = effects.cohesion_in_density_pass
     cohesion_tensor = effects.cohesion and effects.tensor_stress
     with_core = effects.anti_clumping
@@ -329,7 +333,7 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
     zero = scalar(0.0)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def forces(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+    def forces(grid: search.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
                x: wp.array(dtype=vec), v: wp.array(dtype=vec),
                replica: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
                mass: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar,
@@ -342,7 +346,7 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
                core_energy: wp.array(dtype=scalar), nbr: wp.array(dtype=wp.int32),
                nbr_count: wp.array(dtype=wp.int32), capacity: int):
         tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
+        i = search.point_id(grid, tid)
         r = replica[i]
         if status[r] != 0:
             return
@@ -370,7 +374,9 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
                                           stress_H, alpha, beta, conductivity, core_strength,
                                           core_radius)
         if count < 0:
-            for j in neighbours(grid, points[i], qr, r):
+            query = search.begin(grid, points[i], qr, r)
+            j = int(0)
+            while search.advance(grid, query, j):
                 if j != i:
                     acc, du, phi = force_pair(acc, du, phi, i, j, xi, vi, A_hi, A_Hi, x, v, mass,
                                               box, h0, H0, hs, rho, temperature, sound_speed,

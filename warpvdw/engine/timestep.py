@@ -81,7 +81,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from warpvdw.engine.kernels import lucy
-from warpvdw.engine.neighbours import periodic_functions
+from warpvdw.engine.neighbours import periodic_functions, search_functions
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.terms import TERMS, StepState
 from warpvdw.engine.terms.conduction import rate_bound, rkl2_stages
@@ -247,7 +247,7 @@ def _merge(steps: list[TimeStep]) -> TimeStep:
 
 
 @functools.lru_cache(maxsize=None)
-def _conduction_bound_kernel(dim: int, scalar, grouped: bool, adaptive: bool):
+def _conduction_bound_kernel(dim: int, scalar, mode: str, adaptive: bool):
     import warp as wp
 
 
@@ -255,9 +255,10 @@ def _conduction_bound_kernel(dim: int, scalar, grouped: bool, adaptive: bool):
     _, kernel_f = lucy(dim, scalar)
     half = scalar(0.5)
     min_image, _ = periodic_functions(dim, scalar)
+    search = search_functions(mode)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def bound(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+    def bound(grid: search.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
               x: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
               status: wp.array(dtype=wp.int32), mass: wp.array(dtype=scalar), box: vec,
               h0: scalar, hs: wp.array(dtype=scalar), rho: wp.array(dtype=scalar),
@@ -273,11 +274,9 @@ def _conduction_bound_kernel(dim: int, scalar, grouped: bool, adaptive: bool):
         xi = x[i]
         s = scalar(0.0)
         h_ij = h0
-        if wp.static(grouped):
-            query = wp.hash_grid_query(grid, points[i], qr, r)
-        else:
-            query = wp.hash_grid_query(grid, points[i], qr)
-        for j in query:
+        query = search.begin(grid, points[i], qr, r)
+        j = int(0)
+        while search.advance(grid, query, j):
             if j == i:
                 continue
             d = min_image(xi - x[j], box)
@@ -300,7 +299,7 @@ def conduction_rate_bound(batch, replicas=None) -> float:
     import warp as wp
 
     p = batch.physics
-    kernel = _conduction_bound_kernel(batch.dim, batch.scalar, batch.neighbour_mode == "groups",
+    kernel = _conduction_bound_kernel(batch.dim, batch.scalar, batch.neighbour_mode,
                                       batch.effects.adaptive_h)
     out = wp.zeros(batch.n_total, dtype=wp.float64, device=batch.device)
     batch.grid.build(batch.x, batch.replica)

@@ -18,7 +18,7 @@ import functools
 import numpy as np
 import warp as wp
 
-from warpvdw.engine.neighbours import periodic_functions, query_function
+from warpvdw.engine.neighbours import periodic_functions, search_functions
 from warpvdw.engine.passes import pair_forces
 from warpvdw.engine.physics import Effects
 
@@ -33,7 +33,7 @@ def virial_kernel(effects: Effects, dim: int, scalar, mode: str):
     mat = wp.types.matrix((dim, dim), scalar)
     stress_t = mat if effects.tensor_stress else scalar
     min_image, _ = periodic_functions(dim, scalar)
-    neighbours = query_function(mode)
+    search = search_functions(mode)
     # the force pass's pair function, with every pair force (the cohesion too, wherever the
     # force pass leaves it to the density pass) and no heat
     force_pair = pair_forces(effects, dim, scalar, effects.cohesion, False)
@@ -42,7 +42,7 @@ def virial_kernel(effects: Effects, dim: int, scalar, mode: str):
     quarter = scalar(0.25)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def virial(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+    def virial(grid: search.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
                x: wp.array(dtype=vec), v: wp.array(dtype=vec),
                replica: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
                mass: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar,
@@ -52,7 +52,7 @@ def virial_kernel(effects: Effects, dim: int, scalar, mode: str):
                alpha: scalar, beta: scalar, core_strength: scalar, core_radius: scalar,
                kinetic: int, w: wp.array(dtype=mat)):
         tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
+        i = search.point_id(grid, tid)
         r = replica[i]
         if status[r] != 0:
             return
@@ -64,7 +64,9 @@ def virial_kernel(effects: Effects, dim: int, scalar, mode: str):
         if wp.static(with_cohesion):
             A_Hi = stress_H[i]
         W = mat()
-        for j in neighbours(grid, points[i], qr, r):
+        query = search.begin(grid, points[i], qr, r)
+        j = int(0)
+        while search.advance(grid, query, j):
             if j == i:
                 continue
             # this pair's f_ij / m_i (its work and core energy unused here)

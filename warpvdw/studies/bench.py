@@ -24,6 +24,7 @@ import numpy as np
 
 from warpvdw.engine.batch import Batch
 from warpvdw.engine.device import device_description, resolve_device
+from warpvdw.engine.neighbours import NEIGHBOUR_MODES
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.scenes.initial import _lattice
 from warpvdw.scenes.parameters import SceneParameters
@@ -46,20 +47,21 @@ NEIGHBOUR_LISTS = {"on": True, "off": False}
 def build_batch(n_replicas: int, n_particles: int, effect_set: str, integrator: str,
                 precision: str, device: str, neighbour_mode: str = "zplanes", dt: float = 0.02,
                 H_over_h: float = 2.0, mean_density: float = 0.6, neighbour_list: str = "on",
-                cell_order_every: int = 0):
-    """A benchmark batch (see the module docstring); ``H_over_h`` and ``mean_density`` set the
-    neighbour count (about pi H^2 rho within H in 2D); ``neighbour_list`` is one of
-    `NEIGHBOUR_LISTS` (`Batch`'s ``neighbour_list``); ``cell_order_every`` is `Batch`'s."""
+                cell_order_every: int = 0, mass: float = 1.0):
+    """A benchmark batch (see the module docstring); ``H_over_h``, ``mean_density`` (mass per
+    unit area) and ``mass`` (of a particle) set the neighbour count (about pi H^2 rho / m
+    within H in 2D); ``neighbour_list`` is one of `NEIGHBOUR_LISTS` (`Batch`'s
+    ``neighbour_list``); ``cell_order_every`` is `Batch`'s."""
     eff_over, phys_over = EFFECT_SETS[effect_set]
     params = SceneParameters(n_particles=n_particles, mean_density=mean_density, aspect_ratio=1.0,
-                             H=2.5 * H_over_h)
+                             H=2.5 * H_over_h, mass=mass)
     box = params.box_lengths()
     rng = np.random.default_rng(0)
     one = _lattice(n_particles, np.zeros(2), box, rng)
     positions = np.broadcast_to(one, (n_replicas,) + one.shape)
     physics = Physics(h=2.5, H=2.5 * H_over_h, **phys_over)
     effects = Effects(**eff_over)
-    return Batch(positions, None, temperature=0.8, box=box, target_temperature=0.8,
+    return Batch(positions, None, temperature=0.8, masses=mass, box=box, target_temperature=0.8,
                  gradient_coefficient=1.0, physics=physics, effects=effects, integrator=integrator,
                  dt=dt, device=device, precision=precision, neighbour_mode=neighbour_mode,
                  neighbour_list=NEIGHBOUR_LISTS[neighbour_list], cell_order_every=cell_order_every)
@@ -163,7 +165,7 @@ def main(argv=None) -> int:
     parser.add_argument("--effects", nargs="+", choices=list(EFFECT_SETS), default=["full"])
     parser.add_argument("--integrators", nargs="+", choices=["verlet", "rk4"], default=["verlet"])
     parser.add_argument("--precisions", nargs="+", choices=["float32", "float64"], default=["float32"])
-    parser.add_argument("--neighbour-modes", nargs="+", choices=["groups", "zplanes"], default=["zplanes"])
+    parser.add_argument("--neighbour-modes", nargs="+", choices=list(NEIGHBOUR_MODES), default=["zplanes"])
     parser.add_argument("--neighbour-lists", nargs="+", choices=list(NEIGHBOUR_LISTS),
                         default=["on"], help="the density pass's neighbour list (default on, as "
                         "in a Batch); on off compares the two")
@@ -175,6 +177,10 @@ def main(argv=None) -> int:
                         help="cohesive over repulsive support radius (neighbour count ~ (H/h)^2)")
     parser.add_argument("--mean-densities", type=float, nargs="+", default=[0.6],
                         help="mean mass density (particle spacing)")
+    parser.add_argument("--mass", type=float, default=1.0,
+                        help="particle mass (default 1); the particles per unit area are the "
+                             "mean density / mass, e.g. --mass 0.25 --mean-densities 1.7 gives "
+                             "the ~530 neighbours within H of a liquid at m = 0.25")
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--baseline", action="store_true",
@@ -209,13 +215,14 @@ def main(argv=None) -> int:
                     for mode in args.neighbour_modes:
                         batch = build_batch(R, N, eff, integ, prec, device, mode,
                                             H_over_h=ratio, mean_density=rho0,
-                                            neighbour_list=listed, cell_order_every=every)
+                                            neighbour_list=listed, cell_order_every=every,
+                                            mass=args.mass)
                         sec = time_batch(batch, args.steps, args.warmup)
                         sort_sec = time_sort(batch) if every else float("nan")
                         nb = neighbour_count(batch) if N <= 65536 else float("nan")
                         row = dict(replicas=R, particles_per_replica=N, particles=R * N, effects=eff,
                                    integrator=integ, precision=prec, neighbour_mode=mode,
-                                   H_over_h=ratio, mean_density=rho0,
+                                   H_over_h=ratio, mean_density=rho0, mass=args.mass,
                                    neighbour_list=listed, cell_order_every=every,
                                    sort_seconds=sort_sec,
                                    list_capacity=batch.neighbour_list.capacity, neighbours_H=nb, seconds_per_step=sec,

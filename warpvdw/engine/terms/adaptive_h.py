@@ -14,7 +14,7 @@ import functools
 import warp as wp
 
 from warpvdw.engine.kernels import lucy
-from warpvdw.engine.neighbours import periodic_functions, query_function
+from warpvdw.engine.neighbours import periodic_functions, search_functions
 from warpvdw.engine.terms.base import Coefficient, Term
 
 TERM = Term(
@@ -52,22 +52,24 @@ def kernels(dim: int, scalar, mode: str):
     vec = wp.types.vector(dim, scalar)
     kernel_w, _ = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
-    neighbours = query_function(mode)
+    search = search_functions(mode)
     zero = scalar(0.0)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def pilot_density(grid: wp.uint64, points: wp.array(dtype=wp.vec3), qr: float,
+    def pilot_density(grid: search.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
                       x: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
                       status: wp.array(dtype=wp.int32), mass: wp.array(dtype=scalar), box: vec,
                       h0: scalar, log_pilot: wp.array(dtype=scalar)):
         tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
+        i = search.point_id(grid, tid)
         r = replica[i]
         if status[r] != 0:
             return
         xi = x[i]
         s = zero
-        for j in neighbours(grid, points[i], qr, r):
+        query = search.begin(grid, points[i], qr, r)
+        j = int(0)
+        while search.advance(grid, query, j):
             d = min_image(xi - x[j], box)
             rr = wp.dot(d, d)
             if rr < h0 * h0:
