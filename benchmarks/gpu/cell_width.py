@@ -38,7 +38,12 @@ import warp as wp
 
 from warpvdw.engine.cell_order import CellOrder
 from warpvdw.engine.kernels import lucy
-from warpvdw.engine.neighbours import NeighbourGrid, cell_starts, periodic_functions, search_functions
+from warpvdw.engine.neighbours import (
+    NeighbourGrid,
+    cell_starts,
+    periodic_functions,
+    search_functions,
+)
 from warpvdw.studies.bench import build_batch, parse_shape
 
 vec = wp.vec2

@@ -156,7 +156,7 @@ def cells_advance(grid: CellList, q: wp.ref[CellQuery], j: wp.ref[int]) -> bool:
         c = _cell(grid, q.base, q.x, q.y, q.z)
         q.p = grid.start[c]
         q.end = grid.start[c + 1]
-    j = grid.order[q.p]
+    j = grid.order[q.p]  # noqa: F841 (j is a wp.ref: this writes the caller's variable)
     q.p += 1
     return True
 
