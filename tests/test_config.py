@@ -52,6 +52,9 @@ def test_good_file():
     unsorted = parse(GOOD.replace("  name: quench\n", "  name: quench\n  cell_order_every: 0\n"))
     assert unsorted.params.cell_order_every == 0 != cfg.params.cell_order_every
     assert unsorted.sweep_hash == cfg.sweep_hash
+    cells = parse(GOOD.replace("  name: quench\n", "  name: quench\n  neighbour_mode: cells\n"))
+    assert cells.params.neighbour_mode == "cells" != cfg.params.neighbour_mode
+    assert cells.sweep_hash == cfg.sweep_hash
     assert parse(GOOD.replace("  name: quench\n", "  name: quench\n  eta: 0.2\n")).sweep_hash \
         != cfg.sweep_hash
 
@@ -213,10 +216,11 @@ def test_validate_scene_parameters():
     assert (p.n_particles, p.temperature, p.M, p.dt) == (200, 0.7, 0.0, 0.01)
     with pytest.raises(ConfigError) as info:
         validate_scene_parameters({"temperature": -1.0, "H": 1.0, "integrator": "euler", "nope": 1,
-                                   "cell_order_every": -5})
+                                   "cell_order_every": -5, "neighbour_mode": "octree"})
     text = str(info.value)
     for key in ("temperature: got -1.0", "H: got 1.0", "integrator: got 'euler'", "nope: unknown key",
-                "cell_order_every: got -5"):
+                "cell_order_every: got -5",
+                "neighbour_mode: got 'octree'; allowed: 'auto' or 'groups' or 'zplanes' or 'cells'"):
         assert key in text, text
     assert isinstance(info.value, ValueError)  # what `warpvdw scene` catches
 

@@ -28,6 +28,7 @@ from typing import Literal
 
 import numpy as np
 
+from warpvdw.engine.neighbours import NEIGHBOUR_MODES
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.terms import SWITCHES, TERMS
 from warpvdw.problems import ConfigError, _Checker, _is_num, format_path
@@ -39,7 +40,7 @@ TWO_PHASE_SCENES = ("slab", "droplet", "bubble")
 QUENCH_PARTICLES = 400
 #: Fields that change how a run is executed, not what it computes (but for rounding): not part
 #: of a sweep's or a batch's identity, so changing one keeps a sweep directory resumable.
-EXECUTION_FIELDS = ("cell_order_every",)
+EXECUTION_FIELDS = ("cell_order_every", "neighbour_mode")
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,10 @@ class SceneParameters:
         cell_order_every: steps between sorts of each replica's particles into cell order, for
             contiguous neighbour gathers (`warpvdw.engine.cell_order`; 0: never). The
             trajectory is the same but for rounding.
+        neighbour_mode: the neighbour search, "auto" (the HashGrid: "zplanes" in 2D, "groups"
+            in 3D), "groups", "zplanes" (2D only) or "cells" (a cell list of cells half the
+            largest support wide); `warpvdw.engine.neighbours`. The trajectory is the same but
+            for rounding.
         equilibration_steps: steps before sampling (for the quench: at initial_temperature).
         steps: production steps after equilibration.
         sample_every: steps between time-series samples.
@@ -115,6 +120,7 @@ class SceneParameters:
     dt: float | Literal["auto"] = 0.05
     precision: str = "float32"
     cell_order_every: int = 100
+    neighbour_mode: str = "auto"
     equilibration_steps: int = 100
     steps: int = 2000
     sample_every: int = 50
@@ -262,6 +268,10 @@ def _check_ranges(v: dict, chk: _Checker, loc) -> dict:
                    allowed="an integer >= 2 or 'auto'")
     chk.number(loc("initial_temperature"), v["initial_temperature"], gt=0)
     chk.number(loc("cell_order_every"), v["cell_order_every"], ge=0, integer=True)
+    modes = ("auto",) + tuple(m for m in NEIGHBOUR_MODES if m != "zplanes" or v["dim"] != 3)
+    if chk.valid(loc("neighbour_mode")) and v["neighbour_mode"] not in modes:
+        chk.add(loc("neighbour_mode"), v["neighbour_mode"], " or ".join(repr(m) for m in modes),
+                note=" ('zplanes' stacks 2D replicas)" if v["neighbour_mode"] == "zplanes" else "")
     chk.number(loc("histogram_bins"), v["histogram_bins"], ge=2, integer=True)
     chk.number(loc("seed"), v["seed"], ge=0, lt=2**62, integer=True)
     chk.number(loc("slab_fraction"), v["slab_fraction"], gt=0, lt=1)

@@ -289,7 +289,8 @@ def _fresh_start(block: _Block, device, on_batch, tick, started):
                   masses=ic.masses, box=ic.box, target_temperature=ic.start_temperature,
                   gradient_coefficient=block.M_rep, physics=params.physics(),
                   effects=block.effects, integrator=params.integrator, dt=dt, device=device,
-                  precision=params.precision, cell_order_every=params.cell_order_every)
+                  precision=params.precision, cell_order_every=params.cell_order_every,
+                  neighbour_mode=params.neighbour_mode)
     if time_step is None:  # a fixed step: warn at start-up when it exceeds a stability limit
         time_step = apply_time_step(batch, dt, targets=block.T_rep)
     if batch.split_conduction:
