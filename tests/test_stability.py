@@ -120,6 +120,10 @@ def test_time_step_rule_scalings_and_warning():
     assert stable_time_step(p, Effects(), rho_max=1.0, T_max=1.0, integrator="rk4").dt > 2 * bare.dt
     # the check: quiet at the recommended step, a warning naming the limit beyond it
     assert check_time_step(ts.dt, ts) is None
+    # rounding over the limit is not a warning (a run's neighbour search may sum the probe's
+    # bound in another order), a real excess is
+    assert check_time_step(ts.dt * (1 + 1e-6), ts) is None
+    assert check_time_step(ts.dt * (1 + 1e-3), ts) is not None
     msg = check_time_step(2 * ts.dt, ts)
     assert msg is not None and ts.limiting in msg and "2.00x" in msg
     assert check_time_step(2 * ts.dt, p, e, rho_max=1.0, T_max=1.0, M_max=1.0) == msg

@@ -87,6 +87,8 @@ from warpvdw.engine.terms import TERMS, StepState
 from warpvdw.engine.terms.conduction import rate_bound, rkl2_stages
 from warpvdw.eos import VanDerWaals
 
+#: Relative excess of a step over a limit that `check_time_step` takes for rounding.
+ROUNDING = 1e-5
 #: Default safety factor: the recommended step is this fraction of the smallest calibrated
 #: bound (docs/stability.md: auto dt stable on the hard cases, 2 x auto dt caught).
 SAFETY = 0.5
@@ -421,7 +423,9 @@ def check_time_step(dt: float, step, effects: Effects | None = None, *, safety: 
         ts = stable_time_step(step, effects, safety=safety, **state)
     else:
         ts = time_step_for_batch(step, safety=safety, **state)
-    over = {k: dt / v for k, v in ts.limits.items() if dt > v * (1.0 + 1e-9)}
+    # a step "over" by float32 rounding is not (the limits come from sums over neighbours,
+    # whose order depends on the neighbour search: a probe and a run may differ by ~1e-7)
+    over = {k: dt / v for k, v in ts.limits.items() if dt > v * (1.0 + ROUNDING)}
     if not over:
         return None
     order = sorted(over, key=over.get, reverse=True)
