@@ -8,9 +8,10 @@ do not depend on it but for the order of their sums. ``particle_id`` ((R N,) int
 the state) is each stored particle's original index, which `warpvdw.engine.batch.Batch` uses to
 give its state back in the original order.
 
-In the 2D ``zplanes`` mode the grid's threads run in this same order (``hash_grid_point_id``),
-so after a sort thread t works on slot t; in the ``groups`` mode Warp orders the grid by cell
-and then replica, so only the neighbours' gathers gain.
+In the 2D ``zplanes`` mode and the ``cells`` mode the grid's threads run in this same order
+(`warpvdw.engine.neighbours.search_functions`' ``point_id``), so after a sort thread t works on
+slot t; in the ``groups`` mode Warp orders the grid by cell and then replica, so only the
+neighbours' gathers gain.
 """
 
 import functools
