@@ -103,3 +103,27 @@ def test_every_option_has_help_text():
     assert not missing
     scene = sub.choices["scene"].format_help()
     assert "quench, slab, droplet, bubble" in scene and "conductivity" in scene
+
+
+def test_bench_times_every_neighbour_mode_in_2d_and_3d(tmp_path, capsys):
+    """`warpvdw bench` rows for each mode asked for (their neighbour counts agree: the same
+    state), in 2D and 3D; zplanes in 3D is refused naming the flag."""
+    import json
+
+    out = tmp_path / "bench.jsonl"
+    assert main(["bench", "--device", "cpu", "--shapes", "1x300", "--effects", "cohesion",
+                 "--neighbour-modes", "zplanes", "cells", "--steps", "1", "--warmup", "1",
+                 "--out", str(out)]) == 0
+    assert main(["bench", "--device", "cpu", "--dim", "3", "--shapes", "1x800",
+                 "--effects", "cohesion", "--neighbour-modes", "groups", "cells", "--steps", "1",
+                 "--warmup", "1", "--mean-densities", "0.15", "--out", str(out)]) == 0
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [r["neighbour_mode"] for r in rows] == ["zplanes", "cells", "groups", "cells"]
+    assert rows[0]["neighbours_H"] == rows[1]["neighbours_H"] > 30
+    assert rows[2]["neighbours_H"] == rows[3]["neighbours_H"] > 30
+    assert all(r["seconds_per_step"] > 0 for r in rows)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--device", "cpu", "--dim", "3", "--neighbour-modes", "zplanes"])
+    assert exc.value.code == 2
+    assert "--neighbour-modes: got zplanes with --dim 3" in capsys.readouterr().err

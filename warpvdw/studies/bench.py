@@ -47,19 +47,20 @@ NEIGHBOUR_LISTS = {"on": True, "off": False}
 def build_batch(n_replicas: int, n_particles: int, effect_set: str, integrator: str,
                 precision: str, device: str, neighbour_mode: str = "zplanes", dt: float = 0.02,
                 H_over_h: float = 2.0, mean_density: float = 0.6, neighbour_list: str = "on",
-                cell_order_every: int = 0, mass: float = 1.0):
+                cell_order_every: int = 0, mass: float = 1.0, dim: int = 2):
     """A benchmark batch (see the module docstring); ``H_over_h``, ``mean_density`` (mass per
     unit area) and ``mass`` (of a particle) set the neighbour count (about pi H^2 rho / m
     within H in 2D); ``neighbour_list`` is one of `NEIGHBOUR_LISTS` (`Batch`'s
-    ``neighbour_list``); ``cell_order_every`` is `Batch`'s."""
+    ``neighbour_list``); ``cell_order_every`` is `Batch`'s; ``dim``: 2 or 3 (in 3D the
+    density is per unit volume)."""
     eff_over, phys_over = EFFECT_SETS[effect_set]
     params = SceneParameters(n_particles=n_particles, mean_density=mean_density, aspect_ratio=1.0,
-                             H=2.5 * H_over_h, mass=mass)
+                             H=2.5 * H_over_h, mass=mass, dim=dim)
     box = params.box_lengths()
     rng = np.random.default_rng(0)
-    one = _lattice(n_particles, np.zeros(2), box, rng)
+    one = _lattice(n_particles, np.zeros(dim), box, rng)
     positions = np.broadcast_to(one, (n_replicas,) + one.shape)
-    physics = Physics(h=2.5, H=2.5 * H_over_h, **phys_over)
+    physics = Physics(dim=dim, h=2.5, H=2.5 * H_over_h, **phys_over)
     effects = Effects(**eff_over)
     return Batch(positions, None, temperature=0.8, masses=mass, box=box, target_temperature=0.8,
                  gradient_coefficient=1.0, physics=physics, effects=effects, integrator=integrator,
@@ -165,7 +166,11 @@ def main(argv=None) -> int:
     parser.add_argument("--effects", nargs="+", choices=list(EFFECT_SETS), default=["full"])
     parser.add_argument("--integrators", nargs="+", choices=["verlet", "rk4"], default=["verlet"])
     parser.add_argument("--precisions", nargs="+", choices=["float32", "float64"], default=["float32"])
-    parser.add_argument("--neighbour-modes", nargs="+", choices=list(NEIGHBOUR_MODES), default=["zplanes"])
+    parser.add_argument("--neighbour-modes", nargs="+", choices=list(NEIGHBOUR_MODES),
+                        help="default zplanes in 2D, groups in 3D (Batch's auto)")
+    parser.add_argument("--dim", type=int, choices=[2, 3], default=2,
+                        help="spatial dimension (default 2; in 3D --mean-densities are per "
+                             "unit volume)")
     parser.add_argument("--neighbour-lists", nargs="+", choices=list(NEIGHBOUR_LISTS),
                         default=["on"], help="the density pass's neighbour list (default on, as "
                         "in a Batch); on off compares the two")
@@ -190,7 +195,12 @@ def main(argv=None) -> int:
                         help="also print the device time of each kernel per step (CUDA only)")
     parser.add_argument("--out", default=None, help="append JSON lines here")
     args = parser.parse_args(argv)
-
+    if args.neighbour_modes is None:
+        args.neighbour_modes = ["zplanes" if args.dim == 2 else "groups"]
+    if args.dim == 3 and "zplanes" in args.neighbour_modes:
+        parser.error("--neighbour-modes: got zplanes with --dim 3; allowed in 3D: groups, cells")
+    if args.dim == 3 and args.baseline:
+        parser.error("--baseline: got --dim 3; allowed: --dim 2 (the NumPy baseline is 2D)")
 
     device = resolve_device(args.device)
     cmd = "warpvdw bench " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
@@ -216,13 +226,13 @@ def main(argv=None) -> int:
                         batch = build_batch(R, N, eff, integ, prec, device, mode,
                                             H_over_h=ratio, mean_density=rho0,
                                             neighbour_list=listed, cell_order_every=every,
-                                            mass=args.mass)
+                                            mass=args.mass, dim=args.dim)
                         sec = time_batch(batch, args.steps, args.warmup)
                         sort_sec = time_sort(batch) if every else float("nan")
                         nb = neighbour_count(batch) if N <= 65536 else float("nan")
                         row = dict(replicas=R, particles_per_replica=N, particles=R * N, effects=eff,
                                    integrator=integ, precision=prec, neighbour_mode=mode,
-                                   H_over_h=ratio, mean_density=rho0, mass=args.mass,
+                                   H_over_h=ratio, mean_density=rho0, mass=args.mass, dim=args.dim,
                                    neighbour_list=listed, cell_order_every=every,
                                    sort_seconds=sort_sec,
                                    list_capacity=batch.neighbour_list.capacity, neighbours_H=nb, seconds_per_step=sec,
