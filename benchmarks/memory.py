@@ -25,6 +25,7 @@ import warp as wp
 
 from warpvdw.engine.batch import Batch
 from warpvdw.engine.device import device_description, resolve_device
+from warpvdw.engine.neighbours import NEIGHBOUR_MODES
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.scenes.initial import _lattice
 from warpvdw.scenes.parameters import SceneParameters
@@ -32,7 +33,7 @@ from warpvdw.studies.bench import EFFECT_SETS, NEIGHBOUR_LISTS, parse_shape
 from warpvdw.sweep.resources import device_bytes_per_particle
 
 
-def build(R, N, effect_set, device, mass, h, H, listed):
+def build(R, N, effect_set, device, mass, h, H, listed, mode="auto"):
     eff_over, phys_over = EFFECT_SETS[effect_set]
     params = SceneParameters(n_particles=N, mean_density=0.6, aspect_ratio=1.0, mass=mass, h=h, H=H)
     box = params.box_lengths()
@@ -41,7 +42,7 @@ def build(R, N, effect_set, device, mass, h, H, listed):
     batch = Batch(np.broadcast_to(one, (R,) + one.shape), None, temperature=0.8, box=box,
                   masses=mass, target_temperature=0.8, gradient_coefficient=1.0, physics=physics,
                   effects=Effects(**eff_over), dt=0.005, device=device,
-                  neighbour_list=NEIGHBOUR_LISTS[listed])
+                  neighbour_list=NEIGHBOUR_LISTS[listed], neighbour_mode=mode)
     return batch, params
 
 
@@ -74,20 +75,23 @@ def counted_bytes(batch) -> int:
     arrays = held_arrays(batch)
     arrays.pop("_visited", None)
     grid = batch.grid
+    if grid.mode == "cells":       # the cell list's arrays sit in a Warp struct
+        cl = grid.cell_list
+        return sum(arrays.values()) + cl.order.capacity + cl.start.capacity
     points = 24 + (24 if grid.mode == "groups" else 0)
     cells = int(np.prod(grid.grid_dims))
     return sum(arrays.values()) + int(1.5 * batch.n_total) * points + 8 * cells
 
 
-def used_bytes(R, N, effect_set, device, mass, h, H, listed):
+def used_bytes(R, N, effect_set, device, mass, h, H, listed, mode="auto"):
     if wp.get_device(device).is_cpu:
-        batch, params = build(R, N, effect_set, device, mass, h, H, listed)
+        batch, params = build(R, N, effect_set, device, mass, h, H, listed, mode)
         batch.step(1)
         return counted_bytes(batch), batch.neighbour_list.capacity, params
     gc.collect()
     wp.synchronize_device(device)
     free0 = wp.get_device(device).free_memory
-    batch, params = build(R, N, effect_set, device, mass, h, H, listed)
+    batch, params = build(R, N, effect_set, device, mass, h, H, listed, mode)
     batch.step(1)
     wp.synchronize_device(device)
     used = free0 - wp.get_device(device).free_memory
@@ -107,6 +111,8 @@ def main(argv=None) -> int:
     ap.add_argument("--mass", type=float, default=1.0)
     ap.add_argument("--h", type=float, default=2.5)
     ap.add_argument("--H", type=float, default=5.0)
+    ap.add_argument("--neighbour-modes", nargs="+", choices=["auto", *NEIGHBOUR_MODES],
+                    default=["auto"], help="Batch's neighbour_mode (default auto)")
     ap.add_argument("--card-gib", type=float, default=80.0,
                     help="the card the largest batch is sized for (CPU runs; CUDA: free memory)")
     args = ap.parse_args(argv)
@@ -120,15 +126,18 @@ def main(argv=None) -> int:
     print(f"device:  {device_description(device)}"
           + (f" (arrays counted; sized for a {args.card_gib:g} GiB card)" if cpu
              else f", free {room / 2**30:.1f} GiB"))
-    print(f"{'effects':>11} {'list':>4} {'capacity':>8} {'bytes/particle':>15} {'planner':>8} "
-          f"{'largest batch (particles)':>26}")
+    print(f"{'effects':>11} {'mode':>7} {'list':>4} {'capacity':>8} {'bytes/particle':>15} "
+          f"{'planner':>8} {'largest batch (particles)':>26}")
     for eff in args.effects:
-        for listed in ("on", "off"):
-            used, capacity, params = used_bytes(R, N, eff, device, args.mass, args.h, args.H, listed)
-            per = used / (R * N)
-            fits = int(room / per) if per > 0 else 0
-            print(f"{eff:>11} {listed if capacity else 'off':>4} {capacity:>8} {per:>15.0f} "
-                  f"{device_bytes_per_particle(params):>8} {fits:>26,}", flush=True)
+        for mode in args.neighbour_modes:
+            for listed in ("on", "off"):
+                used, capacity, params = used_bytes(R, N, eff, device, args.mass, args.h, args.H,
+                                                    listed, mode)
+                per = used / (R * N)
+                fits = int(room / per) if per > 0 else 0
+                print(f"{eff:>11} {mode:>7} {listed if capacity else 'off':>4} {capacity:>8} "
+                      f"{per:>15.0f} {device_bytes_per_particle(params):>8} {fits:>26,}",
+                      flush=True)
     return 0
 
 

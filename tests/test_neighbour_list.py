@@ -156,10 +156,11 @@ def test_planner_memory_estimate_covers_the_arrays_a_batch_holds(mass, h, H):
 
     R, N = 2, 512
     for effects in ("full", "capillary", "cohesion"):
-        used, capacity, params = memory.used_bytes(R, N, effects, "cpu", mass, h, H, "on")
-        assert capacity > 0
-        per = used / (R * N)
-        assert 4 * capacity < per <= device_bytes_per_particle(params), effects
+        for mode in ("auto", "cells"):
+            used, capacity, params = memory.used_bytes(R, N, effects, "cpu", mass, h, H, "on", mode)
+            assert capacity > 0
+            per = used / (R * N)
+            assert 4 * capacity < per <= device_bytes_per_particle(params), (effects, mode)
 
 
 def test_a_huge_batch_gets_fewer_entries_not_a_wrapped_index(monkeypatch):
