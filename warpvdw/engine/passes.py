@@ -65,7 +65,7 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str,
         effects: the terms to compile in.
         dim: 2 or 3.
         scalar: ``wp.float32`` or ``wp.float64``.
-        mode: neighbour mode, ``"groups"`` or ``"zplanes"`` (see `warpvdw.engine.neighbours`).
+        mode: neighbour mode, one of `warpvdw.engine.neighbours.NEIGHBOUR_MODES`.
         heat_in_forces: sum the conduction pair in the force pass (False under the split
             scheme, `warpvdw.engine.conduction_split`, which integrates it apart).
         listed: the density pass writes each particle's neighbours within the force pass's
