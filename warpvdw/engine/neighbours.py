@@ -75,20 +75,23 @@ class CellList:
 
 @wp.struct
 class CellQuery:
-    """A query's position in the ``cells`` mode: its cell box [x0, x1] x [y0, y1] x [z0, z1]
-    (unwrapped cell coordinates), the current cell (x, y, z) of replica cells from ``base``,
-    and the current candidate p of that cell's range [p, end)."""
+    """A query's position in the ``cells`` mode. Its cell box is [x0, x1] x [y0, y1] x
+    [y0.., z1] (unwrapped cell coordinates) in replica cells from ``base``. Cells are numbered
+    row-major, so the cells x0..x1 of one row (y, z) hold one contiguous range of the sorted
+    particles, two where the row wraps around the periodic boundary: the current row's
+    candidates are [p, end) then [p2, end2)."""
     x0: int
     x1: int
     y0: int
     y1: int
     z1: int
-    x: int
     y: int
     z: int
     base: int
     p: int
     end: int
+    p2: int
+    end2: int
 
 
 @wp.func
@@ -108,9 +111,25 @@ def _last_cell(first: int, last: int, n: int) -> int:
 
 
 @wp.func
-def _cell(grid: CellList, base: int, x: int, y: int, z: int) -> int:
-    return base + (_wrap_cell(z, grid.nz) * grid.ny + _wrap_cell(y, grid.ny)) * grid.nx \
-        + _wrap_cell(x, grid.nx)
+def _enter_row(grid: CellList, q: wp.ref[CellQuery]):
+    """Set the candidate ranges of row (q.y, q.z): cells x0..x1, wrapped."""
+    row = q.base + (_wrap_cell(q.z, grid.nz) * grid.ny + _wrap_cell(q.y, grid.ny)) * grid.nx
+    a = _wrap_cell(q.x0, grid.nx)
+    b = _wrap_cell(q.x1, grid.nx)
+    q.p2 = 0
+    q.end2 = 0
+    if q.x1 - q.x0 + 1 >= grid.nx:      # the whole row, from cell a on
+        b = a + grid.nx - 1
+    if b < grid.nx:
+        if a <= b:
+            q.p = grid.start[row + a]
+            q.end = grid.start[row + b + 1]
+            return
+        b = b + grid.nx     # wraps: a..nx-1, then 0..b
+    q.p = grid.start[row + a]
+    q.end = grid.start[row + grid.nx]
+    q.p2 = grid.start[row]
+    q.end2 = grid.start[row + b - grid.nx + 1]
 
 
 @wp.func
@@ -126,17 +145,13 @@ def cells_begin(grid: CellList, point: wp.vec3, radius: float, r: int) -> CellQu
     q = CellQuery()
     q.x0 = int(wp.floor(point[0] - radius))
     q.y0 = int(wp.floor(point[1] - radius))
-    z0 = int(wp.floor(point[2] - radius))
+    q.z = int(wp.floor(point[2] - radius))
     q.x1 = _last_cell(q.x0, int(wp.floor(point[0] + radius)), grid.nx)
     q.y1 = _last_cell(q.y0, int(wp.floor(point[1] + radius)), grid.ny)
-    q.z1 = _last_cell(z0, int(wp.floor(point[2] + radius)), grid.nz)
-    q.x = q.x0
+    q.z1 = _last_cell(q.z, int(wp.floor(point[2] + radius)), grid.nz)
     q.y = q.y0
-    q.z = z0
     q.base = r * grid.nx * grid.ny * grid.nz
-    c = _cell(grid, q.base, q.x, q.y, q.z)
-    q.p = grid.start[c]
-    q.end = grid.start[c + 1]
+    _enter_row(grid, q)
     return q
 
 
@@ -144,18 +159,18 @@ def cells_begin(grid: CellList, point: wp.vec3, radius: float, r: int) -> CellQu
 def cells_advance(grid: CellList, q: wp.ref[CellQuery], j: wp.ref[int]) -> bool:
     """Next candidate: writes it to j and returns True, or False when the query is done."""
     while q.p >= q.end:
-        q.x += 1
-        if q.x > q.x1:
-            q.x = q.x0
+        if q.p2 < q.end2:       # the wrapped part of this row
+            q.p = q.p2
+            q.end = q.end2
+            q.end2 = q.p2
+        else:
             q.y += 1
             if q.y > q.y1:
                 q.y = q.y0
                 q.z += 1
                 if q.z > q.z1:
                     return False
-        c = _cell(grid, q.base, q.x, q.y, q.z)
-        q.p = grid.start[c]
-        q.end = grid.start[c + 1]
+            _enter_row(grid, q)
     j = grid.order[q.p]  # noqa: F841 (j is a wp.ref: this writes the caller's variable)
     q.p += 1
     return True
