@@ -199,8 +199,8 @@ def test_a_scene_run_sorts_at_its_cell_order_interval(monkeypatch):
 
 @pytest.mark.filterwarnings("ignore:quench. steps / sample_every")  # a short run on purpose
 def test_a_scene_run_uses_its_neighbour_mode(monkeypatch):
-    """The scene key reaches the batch, and the cell list's run is the HashGrid's but for the
-    order of the sums."""
+    """The scene key reaches the batch ("auto" is the cell list on a CPU), and the cell list's
+    run is the HashGrid's but for the order of the sums."""
     from warpvdw.engine.batch import Batch
     from warpvdw.scenes.parameters import SceneParameters
     from warpvdw.scenes.runner import run_scene
@@ -208,13 +208,13 @@ def test_a_scene_run_uses_its_neighbour_mode(monkeypatch):
     modes = []
     original = Batch.__init__
     monkeypatch.setattr(Batch, "__init__", lambda self, *a, **k: (
-        modes.append(k.get("neighbour_mode")), original(self, *a, **k))[1])
+        original(self, *a, **k), modes.append(self.neighbour_mode))[0])
     results = {}
-    for mode in ("auto", "cells"):
+    for mode in ("auto", "zplanes", "cells"):
         params = SceneParameters(n_particles=100, mean_density=0.6, aspect_ratio=1.0, steps=40,
                                  sample_every=10, equilibration_steps=10, neighbour_mode=mode,
                                  precision="float64")
         results[mode] = run_scene("quench", params, n_replicas=1, device="cpu")
-    assert modes == ["auto", "cells"]
-    a, b = (results[m].density_histogram for m in ("auto", "cells"))
+    assert modes == ["cells", "zplanes", "cells"]
+    a, b = (results[m].density_histogram for m in ("zplanes", "cells"))
     np.testing.assert_allclose(a, b, atol=1e-9)

@@ -5,10 +5,11 @@ overflow its capacity, and its capacity covers a fluid at close packing."""
 
 import numpy as np
 import pytest
-
 from test_rates_vs_reference import CASES, configuration
+
 from warpvdw import Batch, Effects, Physics
 from warpvdw.engine.neighbour_list import NeighbourList, list_capacity
+from warpvdw.engine.neighbours import default_mode, search_functions
 
 # tensor stress (the list reaches the largest support) and fused cohesion (it reaches h)
 TENSOR_CASES = ["repulsive", "capillary", "viscosity", "all", "all_adaptive"]
@@ -35,10 +36,11 @@ def assert_same_rates(a, b):
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
 
+@pytest.mark.parametrize("mode", ["hashgrid", "cells"])
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("case", ["all", "isotropic"])
-def test_list_holds_exactly_the_pairs_within_the_support(dim, case):
-    batch, (x, box) = make_batch(dim, case)
+def test_list_holds_exactly_the_pairs_within_the_support(dim, case, mode):
+    batch, (x, box) = make_batch(dim, case, neighbour_mode=grid_mode(mode, dim))
     batch.evaluate_rates()
     nl = batch.neighbour_list
     n, N = batch.n_total, batch.n_per_replica
@@ -58,25 +60,33 @@ def test_list_holds_exactly_the_pairs_within_the_support(dim, case):
         assert set(listed.tolist()) == set(within.tolist()), f"particle {i}"
 
 
+def grid_mode(mode, dim):
+    """"hashgrid": the GPU default (Warp's HashGrid), else the mode itself."""
+    return default_mode(dim, is_cpu=False) if mode == "hashgrid" else mode
+
+
 def _thread_particles(batch):
-    """hash_grid_point_id for every thread, through a one-line kernel."""
+    """The particle of every thread (the search's point_id), through a one-line kernel."""
     import warp as wp
 
-    @wp.kernel
-    def ids(grid: wp.uint64, out: wp.array(dtype=wp.int32)):
+    search = search_functions(batch.neighbour_mode)
+
+    @wp.kernel(module="unique")
+    def ids(grid: search.grid_t, out: wp.array(dtype=wp.int32)):
         tid = wp.tid()
-        out[tid] = wp.hash_grid_point_id(grid, tid)
+        out[tid] = search.point_id(grid, tid)
 
     out = wp.zeros(batch.n_total, dtype=wp.int32, device=batch.device)
     wp.launch(ids, dim=batch.n_total, inputs=[batch.grid.id, out], device=batch.device)
     return out.numpy()
 
 
+@pytest.mark.parametrize("mode", ["hashgrid", "cells"])
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("case", TENSOR_CASES + FUSED_CASES)
-def test_rates_are_bit_for_bit_those_without_the_list(dim, case):
-    listed, _ = make_batch(dim, case, listed=True)
-    plain, _ = make_batch(dim, case, listed=False)
+def test_rates_are_bit_for_bit_those_without_the_list(dim, case, mode):
+    listed, _ = make_batch(dim, case, listed=True, neighbour_mode=grid_mode(mode, dim))
+    plain, _ = make_batch(dim, case, listed=False, neighbour_mode=grid_mode(mode, dim))
     assert listed.neighbour_list.capacity > 0 and plain.neighbour_list.capacity == 0
     got, want = listed.evaluate_rates(), plain.evaluate_rates()
     if case in FUSED_CASES and min(listed.grid.cells) < 3:

@@ -27,7 +27,7 @@ from warpvdw.engine.device import resolve_device
 from warpvdw.engine.health import health_kernel
 from warpvdw.engine.integrators import INTEGRATORS, make_integrator
 from warpvdw.engine.neighbour_list import NeighbourList, list_capacity
-from warpvdw.engine.neighbours import NeighbourGrid
+from warpvdw.engine.neighbours import NeighbourGrid, default_mode
 from warpvdw.engine.passes import STATUS_REASONS, make_rate_kernels
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.reductions import ReplicaSum
@@ -90,10 +90,10 @@ class Batch:
         device: ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or None for the default.
         precision: ``"float32"`` or ``"float64"``.
         neighbour_mode: ``"groups"``, ``"zplanes"`` (2D only), ``"cells"`` (a cell list of
-            cells half the largest support wide, 5^d of them a query) or ``"auto"`` (zplanes
-            in 2D, measured 1.4-1.8x faster than groups on an H100 (BENCHMARKS.md); groups in
-            3D); `warpvdw.engine.neighbours`. The rates are the same but for the order of
-            their sums.
+            cells half the largest support wide, 5^d of them a query) or ``"auto"``
+            (`warpvdw.engine.neighbours.default_mode`: cells on a CPU; on a GPU zplanes in 2D,
+            measured 1.4-1.8x faster than groups on an H100 (BENCHMARKS.md), groups in 3D).
+            The rates are the same but for the order of their sums.
         graph_capture: record one step as a CUDA graph and replay it (fewer launches; default:
             on for CUDA devices, off on the CPU). The trajectory is the same either way.
         neighbour_list: the density pass lists each particle's neighbours for the later passes
@@ -150,7 +150,7 @@ class Batch:
         self.step_count = 0
         self.time = 0.0
         if neighbour_mode == "auto":
-            neighbour_mode = "zplanes" if d == 2 else "groups"
+            neighbour_mode = default_mode(d, wp.get_device(dev).is_cpu)
         self.neighbour_mode = neighbour_mode
 
         #: conduction split off and super-time-stepped (warpvdw.engine.conduction_split)

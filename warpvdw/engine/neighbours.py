@@ -39,6 +39,15 @@ NEIGHBOUR_MODES = ("groups", "zplanes", "cells")
 CELLS_PER_SUPPORT = 2
 
 
+def default_mode(dim: int, is_cpu: bool) -> str:
+    """The mode ``"auto"`` stands for: the cell list on a CPU (measured faster there in 2D and
+    3D, BENCHMARKS.md); on a GPU Warp's HashGrid, ``"zplanes"`` in 2D and ``"groups"`` in 3D
+    (measured on an H100; the cell list is not yet measured on a GPU)."""
+    if is_cpu:
+        return "cells"
+    return "zplanes" if dim == 2 else "groups"
+
+
 @functools.lru_cache(maxsize=None)
 def periodic_functions(dim: int, scalar):
     """Warp functions of the periodic box: ``min_image(d, box)`` (each component reduced to

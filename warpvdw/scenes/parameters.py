@@ -74,10 +74,10 @@ class SceneParameters:
         cell_order_every: steps between sorts of each replica's particles into cell order, for
             contiguous neighbour gathers (`warpvdw.engine.cell_order`; 0: never). The
             trajectory is the same but for rounding.
-        neighbour_mode: the neighbour search, "auto" (the HashGrid: "zplanes" in 2D, "groups"
-            in 3D), "groups", "zplanes" (2D only) or "cells" (a cell list of cells half the
-            largest support wide); `warpvdw.engine.neighbours`. The trajectory is the same but
-            for rounding.
+        neighbour_mode: the neighbour search, "auto" (the cell list on a CPU, Warp's HashGrid
+            on a GPU: `warpvdw.engine.neighbours.default_mode`), "groups", "zplanes" (2D only)
+            or "cells" (a cell list of cells half the largest support wide). The trajectory is
+            the same but for rounding.
         equilibration_steps: steps before sampling (for the quench: at initial_temperature).
         steps: production steps after equilibration.
         sample_every: steps between time-series samples.
