@@ -2,8 +2,8 @@
 # into the two-phase region; the spinodal decomposition is followed by the
 # particle-density histogram, whose two peaks move toward the coexisting
 # densities as the domains coarsen. Sized for a CPU: measured on this
-# project's 2-core Intel Xeon (2026-12-16), 31 s with the default one worker
-# process per core, 49 s with --workers 1.
+# project's 2-core Intel Xeon (2026-12-16, the cell list), 26 s with the
+# default one worker process per core, 43 s with --workers 1.
 #
 #   warpvdw validate sweeps/quench.yaml
 #   warpvdw run sweeps/quench.yaml --out runs/quench

@@ -8,8 +8,8 @@
 # Direct coexistence in slab geometry (the standard way in molecular
 # simulation): a liquid slab between two vapour layers, started at the exact
 # coexistence densities, held at each temperature. Sized for a laptop.
-# Measured on this project's 2-core Intel Xeon (2026-12-16): 21 s with the
-# default one worker process per core, 34 s with --workers 1
+# Measured on this project's 2-core Intel Xeon (2026-12-16, the cell list): 19 s
+# with the default one worker process per core, 33 s with --workers 1
 # (python benchmarks/cpu_workers.py sweeps/quick.yaml).
 #
 # What it shows: the liquid branch of the binodal, within about 1 % of the
