@@ -15,11 +15,12 @@ The modes (`NEIGHBOUR_MODES`):
   only visits that replica's points (a binary search of each cell's points for the group);
 - ``"zplanes"`` (2D only): the HashGrid, cells r_max wide; replica r sits on grid z-plane
   2r + 1/2 of a grid with 2R z cells, so a query of radius <= 1 cell never reaches a
-  neighbouring replica's plane (the 2D default);
+  neighbouring replica's plane (the 2D default on a GPU, `default_mode`);
 - ``"cells"`` (any dimension): a cell list of this module, cells r_max / 2 wide
   (`CELLS_PER_SUPPORT`): the particles are sorted by (replica, cell) with a radix sort and each
   cell's range found by `cell_starts`, and a query visits 5^d cells of its own replica, 6.25 r^2
-  of area in 2D for the 9 r^2 of 3 x 3 cells r wide (about 30 % fewer candidates, 42 % in 3D).
+  of area in 2D for the 9 r^2 of 3 x 3 cells r wide (about 30 % fewer candidates, 42 % in 3D),
+  reading each row of them as one contiguous range (the default on a CPU);
   Warp's HashGrid cannot do this for a batch: its query box is as deep in the replica axis as
   it is wide (`benchmarks/gpu/cell_width.py`).
 
@@ -85,7 +86,8 @@ class CellList:
 @wp.struct
 class CellQuery:
     """A query's position in the ``cells`` mode. Its cell box is [x0, x1] x [y0, y1] x
-    [y0.., z1] (unwrapped cell coordinates) in replica cells from ``base``. Cells are numbered
+    [z0, z1] (unwrapped cell coordinates; z0 is where z started) in the replica whose cells
+    start at ``base``; (y, z) is the current row. Cells are numbered
     row-major, so the cells x0..x1 of one row (y, z) hold one contiguous range of the sorted
     particles, two where the row wraps around the periodic boundary: the current row's
     candidates are [p, end) then [p2, end2)."""
