@@ -96,7 +96,6 @@ def test_cells_mode_visits_5_by_5_cells_of_half_the_support():
     for c in range(24 * 10):        # each cell's range holds exactly its particles
         members = set(order[start[c]:start[c + 1]])
         assert members == set(np.nonzero(cell[:, 1] * 24 + cell[:, 0] == c)[0])
-    got = np.zeros(400, dtype=np.int32)
     counts = wp.zeros(400, dtype=wp.int32, device="cpu")
     wp.launch(_count_candidates, 400, inputs=[grid.id, grid.points, grid.query_radius(H), counts],
               device="cpu")
