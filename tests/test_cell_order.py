@@ -16,7 +16,10 @@ N_SIDE = 12
 R, N = 3, N_SIDE ** 2
 
 
-def _batch(cell_order_every, physics=None, effects=None, seed=5, integrator="verlet"):
+def _batch(cell_order_every, physics=None, effects=None, seed=5, integrator="verlet",
+           mode="zplanes"):
+    """``mode``: the neighbour mode, by default the GPU's HashGrid (whose storage sort is a
+    `CellOrder`; the cell list sorts by its own order, tested where ``mode="cells"``)."""
     rng = np.random.default_rng(seed)
     # a jittered lattice in random order: a particle's neighbours are scattered in memory, and
     # the lattice's edge rows meet across every periodic boundary
@@ -29,7 +32,8 @@ def _batch(cell_order_every, physics=None, effects=None, seed=5, integrator="ver
     return Batch(x, v, temperature=temperature, masses=masses, box=BOX,
                  target_temperature=[0.8, 1.0, 1.2], gradient_coefficient=[0.0, 1.0, 2.0],
                  physics=physics, effects=effects, integrator=integrator, dt=0.02,
-                 device="cpu", precision="float64", cell_order_every=cell_order_every)
+                 device="cpu", precision="float64", cell_order_every=cell_order_every,
+                 neighbour_mode=mode)
 
 
 def _cell_keys(batch):
@@ -38,8 +42,11 @@ def _cell_keys(batch):
     return c[..., 1] * batch.grid.cells[0] + c[..., 0]
 
 
-def test_a_sort_permutes_each_replica_into_cell_order():
-    batch = _batch(0)
+@pytest.mark.parametrize("mode", ["zplanes", "cells"])
+def test_a_sort_permutes_each_replica_into_cell_order(mode):
+    batch = _batch(0, mode=mode)
+    # moved since the last rate evaluation (and grid build): the sort must use these positions
+    batch.set_state(positions=batch.state()["positions"] + np.array([0.37, 0.0]) * BOX)
     before = batch.state()
     assert np.any(np.diff(_cell_keys(batch), axis=1) < 0)  # the configuration starts unsorted
     batch.sort_by_cell()
@@ -108,11 +115,12 @@ def _assert_same_run(plain, other):
     assert np.allclose(plain.energies()["total"], other.energies()["total"], rtol=1e-12)
 
 
+@pytest.mark.parametrize("mode", ["zplanes", "cells"])
 @pytest.mark.parametrize("physics", PHYSICS, ids=PHYSICS_IDS)
 @pytest.mark.parametrize("integrator", ["verlet", "rk4"])
-def test_sorting_every_few_steps_keeps_the_trajectory(physics, integrator):
-    plain = _batch(0, physics, integrator=integrator)
-    sorted_ = _batch(3, physics, integrator=integrator)
+def test_sorting_every_few_steps_keeps_the_trajectory(physics, integrator, mode):
+    plain = _batch(0, physics, integrator=integrator, mode=mode)
+    sorted_ = _batch(3, physics, integrator=integrator, mode=mode)
     plain.step(10)
     sorted_.step(10)
     assert not np.array_equal(sorted_.particle_id.numpy(), np.arange(R * N))

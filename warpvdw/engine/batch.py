@@ -21,7 +21,7 @@ import functools
 import numpy as np
 import warp as wp
 
-from warpvdw.engine.cell_order import CellOrder, permute
+from warpvdw.engine.cell_order import permute
 from warpvdw.engine.conduction_split import ConductionSplit
 from warpvdw.engine.device import resolve_device
 from warpvdw.engine.health import health_kernel
@@ -187,8 +187,8 @@ class Batch:
         self.replica = arr(np.repeat(np.arange(R, dtype=np.int32), N), wp.int32)
         #: (R N,) each stored particle's original index (`warpvdw.engine.cell_order`)
         self.particle_id = arr(np.arange(n, dtype=np.int32), wp.int32)
-        # made now when the steps sort (its key range is checked), else at a first sort
-        self._cell_order = self._grid_cell_order() if self.cell_order_every else None
+        if self.cell_order_every:   # its sort made now (its key range is checked)
+            self.grid.cell_order(self.x, self.replica)
         self._permute_scratch: dict = {}
         self.status = wp.zeros(R, dtype=wp.int32, device=dev)
         self.failed_step = arr(np.full(R, _INT_MAX, dtype=np.int32), wp.int32)
@@ -396,14 +396,9 @@ class Batch:
                 callback(self)
 
     def sort_by_cell(self) -> None:
-        """Store each replica's particles in cell order now (`warpvdw.engine.cell_order`)."""
-        if self._cell_order is None:
-            self._cell_order = self._grid_cell_order()
-        self._permute(self._cell_order.sort(self.x, self.replica))
-
-    def _grid_cell_order(self) -> CellOrder:
-        return CellOrder(self.n_replicas, self.grid.cells, self.grid.inv_cell, self.n_total,
-                         self.dim, self.scalar, self.device)
+        """Store each replica's particles in cell order now (`warpvdw.engine.cell_order`; with
+        the cell list, its own order)."""
+        self._permute(self.grid.cell_order(self.x, self.replica))
 
     def permute_particles(self, order) -> None:
         """Store the particles in the order ``order`` ((R N,) ints: the current storage index

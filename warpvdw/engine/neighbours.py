@@ -35,6 +35,8 @@ from types import SimpleNamespace
 import numpy as np
 import warp as wp
 
+from warpvdw.engine.cell_order import CellOrder
+
 NEIGHBOUR_MODES = ("groups", "zplanes", "cells")
 #: In the ``cells`` mode, cells per largest support radius along each axis.
 CELLS_PER_SUPPORT = 2
@@ -317,6 +319,9 @@ class NeighbourGrid:
         self.mode = mode
         self.device = device
         self.n = int(n_particles)
+        self.n_replicas = int(n_replicas)
+        self._scalar = scalar
+        self._cell_order = None     # the HashGrid modes' storage sort, made at a first use
         self.max_radius = float(max_radius)
         per_support = CELLS_PER_SUPPORT if mode == "cells" else 1
         self.cells = np.maximum(1, np.floor(box * per_support / max_radius + 1e-9)).astype(int)
@@ -368,6 +373,19 @@ class NeighbourGrid:
     @property
     def id(self):
         return self.cell_list if self.mode == "cells" else self.grid.id
+
+    def cell_order(self, x: wp.array, replica: wp.array) -> wp.array:
+        """The storage order of the positions ``x`` by this grid's cells (`warpvdw.engine.
+        cell_order`): an int32 array whose first n entries are the particles' current indices
+        in cell order. The cell list is that order already (it is built at x); the HashGrid
+        modes sort with a `CellOrder` over the grid's cells, made at the first call."""
+        if self.mode == "cells":
+            self.build(x, replica)
+            return self.cell_list.order
+        if self._cell_order is None:
+            self._cell_order = CellOrder(self.n_replicas, self.cells, self.inv_cell, self.n,
+                                         self.dim, self._scalar, self.device)
+        return self._cell_order.sort(x, replica)
 
 
 @functools.lru_cache(maxsize=None)
