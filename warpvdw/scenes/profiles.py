@@ -62,7 +62,8 @@ def _profile(xs: wp.array(dtype=wp.float64), ms: wp.array(dtype=wp.float64), n_p
 
 
 class DensityProfiles:
-    """`density_profiles` for one batch geometry, its kernel table kept on the device.
+    """The slab profiles (module docstring) for one batch geometry, its kernel table kept on
+    the device.
 
     Args:
         batch: the `warpvdw.engine.batch.Batch` (its box, h, dim, precision and device).
