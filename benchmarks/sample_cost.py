@@ -7,14 +7,18 @@ not only the step"): the host time between two stretches of steps.
 Builds one batch of the sweep's scene as the runner builds a fresh one (every temperature x
 ``replicas`` at the largest M, the runner's seeds, the sweep's geometry and dt; not
 equilibrated, so the fits run on the initial state; the sweep's batch_size is not applied),
-evaluates the rates once, and times each observer's ``sample`` (the scene's own and the
-coexistence verdicts), the state copy (also inside each observer's row), the energies and the
-device histogram: the median of ``--repeats`` after one warm-up (kernel loading). Then the
-totals a sample costs outside and inside the averaging window (where the scene's observer and
-the histogram sample too), and the slab profile alone, the device kernel
-(`warpvdw.scenes.profiles`) against the NumPy reference it replaced
-(`warpvdw.scenes.measurements.density_profile`). Prints the command, the device, the size and
-one line each.
+evaluates the rates once, and times: the state copy (also inside each observer's row), the
+energies, the device histogram, each of the scene's observers that reads particles
+(``sample``), and the field observers (`warpvdw.scenes.field_analysis`: the fields and the
+coexistence verdicts, the quench's domain size) in the runner's process and on
+``--analysis-workers`` processes (the runner's share, submitting: the state copy and shipping
+the positions; and until the rows are in, the latency the stepping hides). The median of
+``--repeats`` after one warm-up (kernel loading, the workers' start). Then the totals a sample
+costs the runner outside and inside the averaging window (where the scene's observer and the
+histogram sample too), with the field analyses in the runner or on the workers, and for the
+slab the profiles alone, the device kernel (`warpvdw.scenes.profiles`) against the NumPy
+reference it replaced (`warpvdw.scenes.measurements.density_profile`). Prints the command, the
+device, the size and one line each.
 """
 
 from __future__ import annotations
@@ -35,8 +39,9 @@ except ImportError:  # pragma: no cover
 import warp as wp  # noqa: E402
 
 from warpvdw.engine.batch import Batch  # noqa: E402
-from warpvdw.engine.device import device_description, resolve_device  # noqa: E402
+from warpvdw.engine.device import device_description, resolve_device, usable_cores  # noqa: E402
 from warpvdw.scenes.coexistence import CoexistenceObserver  # noqa: E402
+from warpvdw.scenes.field_analysis import FieldAnalyses, is_field_observer  # noqa: E402
 from warpvdw.scenes.histograms import device_density_histogram, histogram_edges  # noqa: E402
 from warpvdw.scenes.initial import initial_condition  # noqa: E402
 from warpvdw.scenes.measurements import (  # noqa: E402
@@ -68,7 +73,12 @@ def main(argv=None) -> int:
     parser.add_argument("sweep")
     parser.add_argument("--device", default=None)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--analysis-workers", type=int, default=None,
+                        help="worker processes for the field analyses' rows (default: the "
+                             "usable cores but one; 0: none)")
     args = parser.parse_args(argv)
+    if args.analysis_workers is None:
+        args.analysis_workers = max(1, usable_cores() - 1)
     wp.config.quiet = True
     device = resolve_device(args.device)
     cfg = resolve_time_step(load_sweep(args.sweep))
@@ -93,12 +103,31 @@ def main(argv=None) -> int:
             "device histogram": lambda: device_density_histogram(
                 batch.rho, batch.replica, batch.n_replicas, edges)}
     windowed = ["device histogram"]   # the parts that sample only in the averaging window
-    for obs in [*observers_for(cfg.scene, p), CoexistenceObserver(cfg.scene, p)]:
+    observers = [*observers_for(cfg.scene, p), CoexistenceObserver(cfg.scene, p)]
+    for obs in observers:
+        if is_field_observer(obs):
+            continue
         name = f"{type(obs).__name__}.sample"
         if hasattr(obs, "start"):
             obs.start = 0   # sample now, not only in the averaging window
             windowed.append(name)
         rows[name] = lambda obs=obs: obs.sample(batch, 0, 0.0)
+    fields = [obs for obs in observers if is_field_observer(obs)]
+    on = f"on {args.analysis_workers} worker{'s' if args.analysis_workers != 1 else ''}"
+    names = " + ".join(type(obs).__name__ for obs in fields)
+
+    def in_process():
+        batch._field_cache = None       # the fields are part of the cost
+        with FieldAnalyses(fields, 0) as analyses:
+            analyses.submit(batch, 0)
+
+    rows[f"fields, {names}"] = in_process
+    pool = FieldAnalyses(fields, args.analysis_workers) if args.analysis_workers else None
+    if pool is not None:
+        rows[f"  {on}: the runner's share"] = \
+            lambda: (pool.submit(batch, 0), pool._pending.clear())
+        rows[f"  {on}: until the rows are in"] = \
+            lambda: (pool.submit(batch, 0), pool.drain())
     if cfg.scene == "slab":
         table = projected_kernel_table(float(p.h), batch.dim)[1]
         profiles = DensityProfiles(batch, 128, table)
@@ -111,11 +140,17 @@ def main(argv=None) -> int:
     ms = {}
     for name, fn in rows.items():
         ms[name] = 1e3 * median_seconds(fn, args.repeats, device)
-        print(f"  {name:<34} {ms[name]:9.1f} ms", flush=True)
+        print(f"  {name:<50} {ms[name]:9.1f} ms", flush=True)
+    if pool is not None:
+        pool.__exit__(None, None, None)
+    field_rows = [f"fields, {names}"] + ([f"  {on}: the runner's share"] if pool is not None else [])
     parts = [n for n in ms if n.endswith(".sample") or n in ("energies()", "device histogram")]
     outside = sum(ms[n] for n in parts if n not in windowed)
-    print(f"  {'a sample outside the window':<34} {outside:9.1f} ms")
-    print(f"  {'a sample inside the window':<34} {outside + sum(ms[n] for n in windowed):9.1f} ms")
+    inside = outside + sum(ms[n] for n in windowed)
+    for row in field_rows:
+        how = "in the runner" if row == field_rows[0] else on
+        print(f"  {'a sample outside the window, ' + how:<50} {outside + ms[row]:9.1f} ms")
+        print(f"  {'a sample inside the window, ' + how:<50} {inside + ms[row]:9.1f} ms")
     return 0
 
 

@@ -55,6 +55,9 @@ def test_good_file():
     cells = parse(GOOD.replace("  name: quench\n", "  name: quench\n  neighbour_mode: cells\n"))
     assert cells.params.neighbour_mode == "cells" != cfg.params.neighbour_mode
     assert cells.sweep_hash == cfg.sweep_hash
+    pooled = parse(GOOD.replace("  name: quench\n", "  name: quench\n  analysis_workers: 4\n"))
+    assert pooled.params.analysis_workers == 4 != cfg.params.analysis_workers
+    assert pooled.sweep_hash == cfg.sweep_hash
     assert parse(GOOD.replace("  name: quench\n", "  name: quench\n  eta: 0.2\n")).sweep_hash \
         != cfg.sweep_hash
 

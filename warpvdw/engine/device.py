@@ -81,6 +81,14 @@ def resolve_device(name: str | None = None) -> str:
     return f"cuda:{index}"
 
 
+def usable_cores() -> int:
+    """CPU cores this process may run on (its affinity mask, e.g. a batch job's allocation)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def device_description(device: str) -> str:
     """Human-readable device name, e.g. ``'cuda:0 (NVIDIA H100 80GB HBM3)'`` or the CPU model."""
     init_warp()

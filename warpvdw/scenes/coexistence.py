@@ -7,7 +7,7 @@ mean over a region is the mass in the region over its volume. Every scene's coex
 densities are measured on that field:
 
 1. The field rho(g) = sum_j m_j W(|g - x_j|, h) on a periodic grid of spacing h/4
-   (`warpvdw.scenes.measurements.replica_fields`).
+   (`warpvdw.scenes.measurements.replica_field`).
 2. The two phases are split at the isodata threshold (midway between the means of the two
    classes, iterated from Otsu's) of the field smoothed once more by a Gaussian of width h, so that single
    particles neither punch holes into the liquid nor lift spots of vapour into the dense
@@ -55,6 +55,7 @@ verdict is ``ok``.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass
@@ -64,7 +65,6 @@ from scipy.ndimage import distance_transform_edt, gaussian_filter, label
 from scipy.optimize import curve_fit
 
 from warpvdw.scenes.measurement import Measurement
-from warpvdw.scenes.measurements import replica_fields
 from warpvdw.timeseries import (
     MIN_WINDOW_SAMPLES,
     averaging_window_start,
@@ -306,6 +306,14 @@ def sample_phases(field, cell, h: float) -> PhaseSample:
                        n_domains)
 
 
+def phase_row(field, cell, shot, h: float) -> tuple:
+    """One replica's SAMPLE_QUANTITIES from its field (`sample_phases`; ``shot`` not used): a
+    `CoexistenceObserver`'s row."""
+    p = sample_phases(field, cell, h)
+    return (float(p.separated), p.rho_liquid, p.rho_vapour, p.width, p.n_domains, p.liquid_tilt,
+            p.vapour_tilt)
+
+
 # ----------------------------------------------------------------------------- verdicts
 @dataclass(frozen=True)
 class Verdict:
@@ -451,16 +459,19 @@ class CoexistenceObserver:
         self.n_samples = params.steps // params.sample_every + 1
         self.rows = {}     # sample index -> (R, len(SAMPLE_QUANTITIES))
 
-    def sample(self, batch, index, time) -> None:
-        # every sample, not only the window's: the series shows how the phases got there
-        row = np.full((batch.n_replicas, len(SAMPLE_QUANTITIES)), np.nan)
+    #: a field observer (`warpvdw.scenes.field_analysis`), at every sample, not only the
+    #: window's: the series shows how the phases got there
+    spectrum = False
+
+    def field_function(self, batch):
+        return functools.partial(phase_row, h=self.h)
+
+    def take(self, index, rows) -> None:
+        row = np.full((len(rows), len(SAMPLE_QUANTITIES)), np.nan)
         row[:, 0] = 0.0
-        for r, f in enumerate(replica_fields(batch)):
-            if f is None:
-                continue
-            p = sample_phases(f[0], f[1], self.h)
-            row[r] = [float(p.separated), p.rho_liquid, p.rho_vapour, p.width, p.n_domains,
-                      p.liquid_tilt, p.vapour_tilt]
+        for r, values in enumerate(rows):
+            if values is not None:
+                row[r] = values
         self.rows[index] = row
 
     def finish(self, batch) -> dict:

@@ -96,7 +96,9 @@ __all__ = [
     "surface_tension_from_tensor",
     "field_pressure",
     "grid_density",
+    "replica_field",
     "replica_fields",
+    "running_replicas",
     "disc_radius",
     "domain_size",
 ]
@@ -362,23 +364,42 @@ def _grid_points(shape, cell):
     return np.meshgrid(*axes, indexing="ij")
 
 
+def replica_field(positions, masses, box, h: float, spectrum: bool = False):
+    """The SPH density field of one replica on a grid of spacing FIELD_SPACING h (h/4):
+    (field, cell), or (field, cell, shot_noise) with ``spectrum`` (`grid_density`).
+
+    Args:
+        positions: (N, d); masses: (N,); box: (d,) box lengths; h: kernel support radius."""
+    return grid_density(positions, masses, np.asarray(box, float), h,
+                        spacing=FIELD_SPACING * h, spectrum=spectrum)
+
+
+def running_replicas(batch, positions) -> np.ndarray:
+    """(R,) bool: the replicas of ``batch`` whose fields exist (running, every one of its
+    ``positions`` ((R, N, d), host) finite)."""
+    return np.asarray(batch.running, bool) & np.all(np.isfinite(positions), axis=(1, 2))
+
+
 def replica_fields(batch, spectrum: bool = False) -> list:
-    """The SPH density field of every replica of ``batch`` at its current step, on a grid of
-    spacing FIELD_SPACING h (h/4): a list of (field, cell) (or (field, cell, shot_noise) with
-    ``spectrum``), None for a replica that is not running. Computed once per step and shared
-    by the observers of that sample."""
+    """`replica_field` of every replica of ``batch`` at its current step: a list of (field,
+    cell) (or (field, cell, shot_noise) with ``spectrum``), None for a replica that is not
+    running. Computed once per step and shared by the observers of that sample."""
     cache = getattr(batch, "_field_cache", None)
     if cache is not None and cache[0] == batch.step_count and (cache[1] or not spectrum):
         return cache[2]
     st = batch.state()
-    ok = np.asarray(batch.running, bool) & np.all(np.isfinite(st["positions"]), axis=(1, 2))
-    box = np.asarray(batch.box, float)
-    h = batch.physics.h
-    fields = [grid_density(st["positions"][r], st["masses"][r], box, h, spacing=FIELD_SPACING * h,
-                           spectrum=spectrum) if ok[r] else None
+    ok = running_replicas(batch, st["positions"])
+    fields = [replica_field(st["positions"][r], st["masses"][r], batch.box, batch.physics.h,
+                            spectrum) if ok[r] else None
               for r in range(batch.n_replicas)]
     batch._field_cache = (batch.step_count, spectrum, fields)
     return fields
+
+
+def domain_sizes(field, cell, shot, box, k_max: float | None = None) -> tuple[float, float]:
+    """(`domain_size` with the shot noise ``shot`` subtracted, without): a `QuenchObserver`'s
+    row. ``cell`` is not used (the box sets the wavenumbers)."""
+    return domain_size(field, box, k_max, shot), domain_size(field, box, k_max)
 
 
 def disc_radius(field, cell, threshold: float, dense_inside: bool = True) -> float:
@@ -699,18 +720,18 @@ class QuenchObserver:
         self.values = []
         self.raw = []
 
-    def sample(self, batch, index, time) -> None:
+    #: a field observer (`warpvdw.scenes.field_analysis`); its domain size needs the shot noise
+    spectrum = True
+
+    def field_function(self, batch):
         _require_2d(batch.dim, "quench domain-size observer")
-        box = np.asarray(batch.box, float)
-        out = np.full(batch.n_replicas, np.nan)
-        raw = np.full(batch.n_replicas, np.nan)
-        for r, f in enumerate(replica_fields(batch, spectrum=True)):
-            if f is not None:
-                field, _, shot = f
-                out[r] = domain_size(field, box, self.k_max, shot)
-                raw[r] = domain_size(field, box, self.k_max)
-        self.values.append(out)
-        self.raw.append(raw)
+        return functools.partial(domain_sizes, box=tuple(float(L) for L in batch.box),
+                                 k_max=self.k_max)
+
+    def take(self, index, rows) -> None:
+        v = np.array([(np.nan, np.nan) if row is None else row for row in rows], float)
+        self.values.append(v[:, 0])
+        self.raw.append(v[:, 1])
 
     def finish(self, batch) -> dict:
         def stack(v):

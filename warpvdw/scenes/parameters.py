@@ -40,7 +40,7 @@ TWO_PHASE_SCENES = ("slab", "droplet", "bubble")
 QUENCH_PARTICLES = 400
 #: Fields that change how a run is executed, not what it computes (but for rounding): not part
 #: of a sweep's or a batch's identity, so changing one keeps a sweep directory resumable.
-EXECUTION_FIELDS = ("cell_order_every", "neighbour_mode")
+EXECUTION_FIELDS = ("cell_order_every", "neighbour_mode", "analysis_workers")
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,10 @@ class SceneParameters:
             on a GPU: `warpvdw.engine.neighbours.default_mode`), "groups", "zplanes" (2D only)
             or "cells" (a cell list of cells half the largest support wide). The trajectory is
             the same but for rounding.
+        analysis_workers: worker processes that analyse each sample's density fields while
+            the device steps on (`warpvdw.scenes.field_analysis`): an integer >= 0 (0: in the
+            run's own process), or "auto": 0 on a CPU, the usable cores but one on a GPU. The
+            numbers are the same, bit for bit.
         equilibration_steps: steps before sampling (for the quench: at initial_temperature).
         steps: production steps after equilibration.
         sample_every: steps between time-series samples.
@@ -121,6 +125,7 @@ class SceneParameters:
     precision: str = "float32"
     cell_order_every: int = 100
     neighbour_mode: str = "auto"
+    analysis_workers: int | Literal["auto"] = "auto"
     equilibration_steps: int = 100
     steps: int = 2000
     sample_every: int = 50
@@ -272,6 +277,9 @@ def _check_ranges(v: dict, chk: _Checker, loc) -> dict:
     if chk.valid(loc("neighbour_mode")) and v["neighbour_mode"] not in modes:
         chk.add(loc("neighbour_mode"), v["neighbour_mode"], " or ".join(repr(m) for m in modes),
                 note=" ('zplanes' stacks 2D replicas)" if v["neighbour_mode"] == "zplanes" else "")
+    if v.get("analysis_workers", "auto") != "auto":
+        chk.number(loc("analysis_workers"), v["analysis_workers"], ge=0, integer=True,
+                   allowed="an integer >= 0 or 'auto'")
     chk.number(loc("histogram_bins"), v["histogram_bins"], ge=2, integer=True)
     chk.number(loc("seed"), v["seed"], ge=0, lt=2**62, integer=True)
     chk.number(loc("slab_fraction"), v["slab_fraction"], gt=0, lt=1)

@@ -6,6 +6,10 @@ Measurements beyond the standard ones are *observers*: objects with
     sample(batch, index, time) -> None       called at every time-series sample
     finish(batch) -> dict                     name -> Measurement, added to the dataset
 
+or *field observers*, whose per-sample work is a function of each replica's density field
+(`warpvdw.scenes.field_analysis`: the coexistence verdicts, the quench's domain size), run in
+worker processes while a GPU steps on (``analysis_workers``).
+
 Scenes get their own observers from `warpvdw.scenes.measurements.observers_for` (slab profile and
 surface tension, droplet pressure jump, quench domain size); callers add more (e.g. the frame
 recorder of `warpvdw.scenes.render`).
@@ -31,6 +35,11 @@ from warpvdw.engine.timestep import apply_time_step
 from warpvdw.io import atomic_path
 from warpvdw.progress import progress_bar
 from warpvdw.scenes.coexistence import CoexistenceObserver, window_problems
+from warpvdw.scenes.field_analysis import (
+    FieldAnalyses,
+    analysis_workers,
+    is_field_observer,
+)
 from warpvdw.scenes.geometry import bulk_geometry_problems, resolve_geometry
 from warpvdw.scenes.histograms import (
     coexistence_from_histogram,
@@ -158,7 +167,8 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     started = now()
     block = _Block.of(scene, params, temperatures, gradient_coefficients, n_replicas)
     params = block.params
-    # the coexistence verdicts come after the scene's own observers, whose field they share
+    # the coexistence verdicts after the scene's own observers (in one process they share
+    # each sample's fields: `warpvdw.scenes.field_analysis`)
     observers = [*observers_for(scene, params), CoexistenceObserver(scene, params), *observers]
     ckpt = RunCheckpoint(checkpoint) if checkpoint is not None else None
     bar = _progress(progress, params.equilibration_steps + params.steps, f"{scene} x{block.size}")
@@ -344,27 +354,34 @@ def _sample(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_every:
     window_start = averaging_window_start(n_samples)
     series, times, hist_sum = loop["series"], loop["times"], loop["hist_sum"]
     seconds = loop.setdefault("seconds", dict.fromkeys(PHASES, 0.0))
-    for s in range(loop["next_sample"], n_samples):
-        if s > 0:
-            with _timed(batch, seconds, "production_steps"):
-                batch.step(params.sample_every, callback=tick)
+    fields = [obs for obs in observers if is_field_observer(obs)]
+    others = [obs for obs in observers if not is_field_observer(obs)]
+    with FieldAnalyses(fields, analysis_workers(params.analysis_workers, batch.device)) as pool:
+        for s in range(loop["next_sample"], n_samples):
+            if s > 0:
+                with _timed(batch, seconds, "production_steps"):
+                    batch.step(params.sample_every, callback=tick)
+            with _timed(batch, seconds, "sampling"):
+                e = batch.energies()
+                times[s] = batch.time
+                for name in SERIES:
+                    series[name][:, s] = e[_ENERGY_KEY[name]]
+                for obs in others:
+                    obs.sample(batch, s, batch.time)
+                pool.submit(batch, s)
+                if s >= window_start:
+                    hist_sum += device_density_histogram(batch.rho, batch.replica,
+                                                         batch.n_replicas, block.edges)
+                    loop["n_hist"] += 1
+            if ckpt is not None and checkpoint_every and (s + 1) % checkpoint_every == 0 \
+                    and s + 1 < n_samples:
+                loop["next_sample"] = s + 1
+                with _timed(batch, seconds, "checkpoints"):
+                    pool.drain()
+                    ckpt.save(batch, {**loop, "observers": observers,
+                                      "step_count": batch.step_count})
         with _timed(batch, seconds, "sampling"):
-            e = batch.energies()
-            times[s] = batch.time
-            for name in SERIES:
-                series[name][:, s] = e[_ENERGY_KEY[name]]
-            for obs in observers:
-                obs.sample(batch, s, batch.time)
-            if s >= window_start:
-                hist_sum += device_density_histogram(batch.rho, batch.replica,
-                                                     batch.n_replicas, block.edges)
-                loop["n_hist"] += 1
-        if ckpt is not None and checkpoint_every and (s + 1) % checkpoint_every == 0 \
-                and s + 1 < n_samples:
-            loop["next_sample"] = s + 1
-            with _timed(batch, seconds, "checkpoints"):
-                ckpt.save(batch, {**loop, "observers": observers,
-                                  "step_count": batch.step_count})
+            pool.drain()
 
 
 def _dataset(block: _Block, batch, loop: dict, observers):

@@ -368,8 +368,14 @@ def _load_yaml(text: str, source: str) -> tuple[Any, list[str]]:
 # --------------------------------------------------------------------------- error formatting
 
 
+#: The tag pydantic puts in an error's location for each member of a union ("int",
+#: "literal['auto']"): one field's problem, reported once with every member's allowed values.
+_UNION_MEMBER = re.compile(r"^(int|float|str|bool|none|(literal|list|tuple|dict)\[.*\])$")
+
+
 def _clean_loc(loc) -> tuple:
-    return tuple(p for p in loc if not (isinstance(p, str) and p.startswith("<")))
+    return tuple(p for p in loc if not (isinstance(p, str) and (p.startswith("<")
+                                                                  or _UNION_MEMBER.match(p))))
 
 
 def _pydantic_problems(exc: ValidationError, allowed_keys: dict | None = None
@@ -408,7 +414,11 @@ def _pydantic_problems(exc: ValidationError, allowed_keys: dict | None = None
         else:
             msg = err["msg"]
             msg = msg[len("Input should be "):] if msg.startswith("Input should be ") else msg
-            problems.append(f"{path}: got {_short(value)}; allowed: {msg}")
+            head = f"{path}: got {_short(value)}; allowed: "
+            if problems and problems[-1].startswith(head):     # another member of a union
+                problems[-1] += f" or {msg}"
+            else:
+                problems.append(head + msg)
     return problems, bad
 
 

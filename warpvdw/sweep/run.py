@@ -30,12 +30,12 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
-import os
 import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from warpvdw.engine.device import usable_cores
 from warpvdw.io import prepare_output_dir, write_json_atomic, write_text_atomic
 from warpvdw.problems import ConfigError
 from warpvdw.progress import progress_bar
@@ -215,8 +215,11 @@ def _dask_client(where: "_Where", resources: dict | None, fork: bool = False):
     # use its parent's CUDA context. The setting stays while the cluster lives (a lost worker
     # is restarted the same way); allowed-failures: a worker lost while it runs a batch, the
     # batch is tried again this many times.
+    # A GPU worker is not daemonic, so that it may start the processes that analyse its
+    # samples' fields while its GPU steps on (`warpvdw.scenes.field_analysis`).
     config = {"distributed.scheduler.allowed-failures": cl.retries,
-              "distributed.worker.multiprocessing-method": "fork" if fork else "spawn"}
+              "distributed.worker.multiprocessing-method": "fork" if fork else "spawn",
+              "distributed.worker.daemon": fork}
     with dask.config.set(config) if local else contextlib.nullcontext():
         try:
             if where.scheduler is not None:
@@ -477,14 +480,6 @@ class _Where:
     def remote(self) -> bool:
         """The batches run on machines we do not see: their device decides the tiling."""
         return self.scheduler is not None or self.slurm
-
-
-def usable_cores() -> int:
-    """CPU cores this process may run on (its affinity mask, e.g. a batch job's allocation)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def _connect(stack, where: _Where, local_probe):
