@@ -7,6 +7,9 @@
 set -u
 export PYTHONPATH=/tmp/site:$PWD
 quiet() { grep -v '^Warp\|^Module\|^   CUDA\|^   Devices\|^   Kernel cache\|^     "\|^     /\|Warning\|warn('; }
+# first a short run of the same kernels, so that neither timed run pays their compilation
+python3 -m warpvdw run benchmarks/gpu/quench_256.yaml --out /tmp/runs/quench_256_warm \
+  --device cuda --quiet --set replicas=1 --set steps=200 2>&1 | quiet | tail -1
 for aw in 0 auto; do
   d=/tmp/runs/quench_256_$aw; rm -rf "$d"
   t0=$(date +%s.%N)
