@@ -354,9 +354,10 @@ def _sample(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_every:
     window_start = averaging_window_start(n_samples)
     series, times, hist_sum = loop["series"], loop["times"], loop["hist_sum"]
     seconds = loop.setdefault("seconds", dict.fromkeys(PHASES, 0.0))
-    fields = [obs for obs in observers if is_field_observer(obs)]
+    field_observers = [obs for obs in observers if is_field_observer(obs)]
     others = [obs for obs in observers if not is_field_observer(obs)]
-    with FieldAnalyses(fields, analysis_workers(params.analysis_workers, batch.device)) as pool:
+    workers = analysis_workers(params.analysis_workers, batch.device)
+    with FieldAnalyses(field_observers, workers) as analyses:
         for s in range(loop["next_sample"], n_samples):
             if s > 0:
                 with _timed(batch, seconds, "production_steps"):
@@ -368,7 +369,7 @@ def _sample(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_every:
                     series[name][:, s] = e[_ENERGY_KEY[name]]
                 for obs in others:
                     obs.sample(batch, s, batch.time)
-                pool.submit(batch, s)
+                analyses.submit(batch, s)
                 if s >= window_start:
                     hist_sum += device_density_histogram(batch.rho, batch.replica,
                                                          batch.n_replicas, block.edges)
@@ -377,11 +378,11 @@ def _sample(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_every:
                     and s + 1 < n_samples:
                 loop["next_sample"] = s + 1
                 with _timed(batch, seconds, "checkpoints"):
-                    pool.drain()
+                    analyses.drain()
                     ckpt.save(batch, {**loop, "observers": observers,
                                       "step_count": batch.step_count})
         with _timed(batch, seconds, "sampling"):
-            pool.drain()
+            analyses.drain()
 
 
 def _dataset(block: _Block, batch, loop: dict, observers):
