@@ -111,11 +111,14 @@ def test_a_pool_run_killed_after_a_checkpoint_resumes_to_the_same_numbers(tmp_pa
     _same(straight, resumed, FIELD_VARS)
 
 
-def test_auto_is_no_pool_on_a_cpu_and_the_cores_but_one_on_a_gpu(monkeypatch):
+def test_auto_is_no_pool_on_a_cpu_and_a_gpus_share_of_the_cores_but_one(monkeypatch):
     monkeypatch.setattr(field_analysis, "usable_cores", lambda: 16)
+    monkeypatch.setattr(field_analysis.wp, "get_cuda_device_count", lambda: 1)
     assert analysis_workers("auto", "cpu") == 0
     assert analysis_workers("auto", "cuda:0") == 15
     assert analysis_workers(3, "cpu") == 3
+    monkeypatch.setattr(field_analysis.wp, "get_cuda_device_count", lambda: 4)
+    assert analysis_workers("auto", "cuda:1") == 3     # 4 cores a GPU, one launches
     monkeypatch.setattr(field_analysis, "usable_cores", lambda: 1)
     assert analysis_workers("auto", "cuda") == 1
 

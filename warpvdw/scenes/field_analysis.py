@@ -34,6 +34,7 @@ from collections import deque
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+import warp as wp
 
 from warpvdw.engine.device import usable_cores
 from warpvdw.scenes.measurements import replica_field, replica_fields, running_replicas
@@ -50,7 +51,8 @@ def is_field_observer(observer) -> bool:
 def analysis_workers(setting, device: str) -> int:
     """Worker processes for the field analyses: ``setting`` (`SceneParameters.analysis_workers`)
     as an integer, or for "auto" 0 on a CPU device (every core already steps a batch of its own:
-    `warpvdw.sweep.run`) and the usable cores but one on a GPU (one core launches the steps).
+    `warpvdw.sweep.run`) and on a GPU the usable cores but one (which launches the steps),
+    shared among the host's GPUs (a sweep over several runs a batch on each at once).
     None in a daemonic process (a Dask worker of a cluster this run did not start: it may not
     start processes), with a warning where a number was asked for."""
     if multiprocessing.current_process().daemon:
@@ -61,7 +63,9 @@ def analysis_workers(setting, device: str) -> int:
         return 0
     if setting != "auto":
         return int(setting)
-    return 0 if str(device).startswith("cpu") else max(1, usable_cores() - 1)
+    if str(device).startswith("cpu"):
+        return 0
+    return max(1, usable_cores() // max(1, wp.get_cuda_device_count()) - 1)
 
 
 def analyse_replicas(positions, masses, box, h: float, spectrum: bool, functions) -> list:

@@ -80,8 +80,8 @@ class SceneParameters:
             the same but for rounding.
         analysis_workers: worker processes that analyse each sample's density fields while
             the device steps on (`warpvdw.scenes.field_analysis`): an integer >= 0 (0: in the
-            run's own process), or "auto": 0 on a CPU, the usable cores but one on a GPU. The
-            numbers are the same, bit for bit.
+            run's own process), or "auto": 0 on a CPU; on a GPU its share of the usable cores
+            (split among the host's GPUs), but one. The numbers are the same, bit for bit.
         equilibration_steps: steps before sampling (for the quench: at initial_temperature).
         steps: production steps after equilibration.
         sample_every: steps between time-series samples.
