@@ -39,9 +39,13 @@ except ImportError:  # pragma: no cover
 import warp as wp  # noqa: E402
 
 from warpvdw.engine.batch import Batch  # noqa: E402
-from warpvdw.engine.device import device_description, resolve_device, usable_cores  # noqa: E402
+from warpvdw.engine.device import device_description, resolve_device  # noqa: E402
 from warpvdw.scenes.coexistence import CoexistenceObserver  # noqa: E402
-from warpvdw.scenes.field_analysis import FieldAnalyses, is_field_observer  # noqa: E402
+from warpvdw.scenes.field_analysis import (  # noqa: E402
+    FieldAnalyses,
+    analysis_workers,
+    is_field_observer,
+)
 from warpvdw.scenes.histograms import device_density_histogram, histogram_edges  # noqa: E402
 from warpvdw.scenes.initial import initial_condition  # noqa: E402
 from warpvdw.scenes.measurements import (  # noqa: E402
@@ -75,12 +79,12 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--analysis-workers", type=int, default=None,
                         help="worker processes for the field analyses' rows (default: the "
-                             "usable cores but one; 0: none)")
+                             "run's, analysis_workers: auto, on a GPU; 1 on a CPU; 0: none)")
     args = parser.parse_args(argv)
-    if args.analysis_workers is None:
-        args.analysis_workers = max(1, usable_cores() - 1)
     wp.config.quiet = True
     device = resolve_device(args.device)
+    if args.analysis_workers is None:
+        args.analysis_workers = analysis_workers("auto", device) or 1
     cfg = resolve_time_step(load_sweep(args.sweep))
     p = cfg.params
     M = max(cfg.Ms)
@@ -124,6 +128,8 @@ def main(argv=None) -> int:
     rows[f"fields, {names}"] = in_process
     pool = FieldAnalyses(fields, args.analysis_workers) if args.analysis_workers else None
     if pool is not None:
+        # the submitted samples are let go, not waited for (the next row's warm-up waits for
+        # what they left in the workers' queue)
         rows[f"  {on}: the runner's share"] = \
             lambda: (pool.submit(batch, 0), pool._pending.clear())
         rows[f"  {on}: until the rows are in"] = \
