@@ -4,8 +4,8 @@ Most of a sample's host time is spent on each replica's density field: the field
 (`warpvdw.scenes.measurements.grid_density`), the phase split, distance transform and interface
 fit of the coexistence verdicts (`warpvdw.scenes.coexistence.sample_phases`), the quench's
 structure factor. On a GPU the device then waits for the host: a batch of 256 quench replicas
-of 4096 particles takes ~10 ms of host time a replica a sample, seconds against the ~0.4 s
-that 100 steps take on an H100. These analyses depend only on one replica's positions, so
+of 4096 particles takes ~15 ms of host time a replica a sample (this project's CPU core:
+BENCHMARKS.md), ~4 s against the ~0.44 s that 100 steps take on an H100. These analyses depend only on one replica's positions, so
 they are pure functions of host arrays, and can run in worker processes while the device
 steps on.
 
@@ -53,7 +53,7 @@ def analysis_workers(setting, device: str) -> int:
     as an integer, or for "auto" 0 on a CPU device (every core already steps a batch of its own:
     `warpvdw.sweep.run`) and on a GPU the usable cores but one (which launches the steps),
     shared among the host's GPUs (a sweep over several runs a batch on each at once).
-    None in a daemonic process (a Dask worker of a cluster this run did not start: it may not
+    0 in a daemonic process (a Dask worker of a cluster this run did not start: it may not
     start processes), with a warning where a number was asked for."""
     if multiprocessing.current_process().daemon:
         if setting not in ("auto", 0):
