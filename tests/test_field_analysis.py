@@ -70,8 +70,9 @@ def test_rows_are_the_functions_of_each_replicas_field_in_sample_order():
                 batch.step(3)
                 fields.append(replica_fields(batch, spectrum=True))
                 pool.submit(batch, s)
-                assert len(pool._pending) <= (MAX_PENDING_SAMPLES if workers else 0)
+                assert pool.in_flight <= (MAX_PENDING_SAMPLES if workers else 0)
             pool.drain()
+            assert pool.in_flight == 0
         assert sorted(coex.rows) == [0, 1, 2, 3] and len(quench.values) == 4
         for s, sample_fields in enumerate(fields):
             for r, (field, cell, shot) in enumerate(sample_fields):

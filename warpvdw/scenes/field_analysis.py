@@ -155,6 +155,11 @@ class FieldAnalyses:
         while len(self._pending) > MAX_PENDING_SAMPLES:
             self._resolve_oldest()
 
+    @property
+    def in_flight(self) -> int:
+        """Samples submitted whose rows the observers do not have yet."""
+        return len(self._pending)
+
     def drain(self) -> None:
         """Wait for every sample in flight and hand its rows to the observers."""
         while self._pending:
