@@ -72,8 +72,7 @@ def analyse_replicas(positions, masses, box, h: float, spectrum: bool, functions
     """Every function of ``functions`` applied to the field of each replica (run in a worker).
 
     Args:
-        positions: (k, N, d) positions of k running replicas; masses: (k, N) (any float
-            type: `grid_density` computes in float64).
+        positions: (k, N, d) positions of k running replicas; masses: (k, N).
         box: (d,) box lengths; h: the field's kernel support radius.
         spectrum: compute the shot-noise power too (`grid_density`).
         functions: field functions f(field, cell, shot).
@@ -86,14 +85,6 @@ def analyse_replicas(positions, masses, box, h: float, spectrum: bool, functions
         shot = shot[0] if shot else None
         out.append([f(field, cell, shot) for f in functions])
     return out
-
-
-def _original_order(values: np.ndarray, particle_id: np.ndarray, R: int) -> np.ndarray:
-    """A host copy of a per-particle array ((R N, ...), storage order) in the particles'
-    original order, shaped (R, N, ...), its dtype kept (`Batch.particle_array` widens)."""
-    out = np.empty_like(values)
-    out[particle_id] = values
-    return out.reshape((R, -1) + values.shape[1:])
 
 
 class FieldAnalyses:
@@ -140,10 +131,8 @@ class FieldAnalyses:
             # spawned, not forked: the parent holds a CUDA context and threads
             self._pool = ProcessPoolExecutor(self.workers,
                                              mp_context=multiprocessing.get_context("spawn"))
-        # in the device's precision (grid_density computes in float64 whatever it is given:
-        # the same field as from Batch.state(), half the bytes to ship for a float32 batch)
-        pid = batch.particle_id.numpy()
-        x, m = (_original_order(a.numpy(), pid, R) for a in (batch.x, batch.mass))
+        read = batch.particle_reader()          # what Batch.state() reads, but these two
+        x, m = read(batch.x), read(batch.mass)
         running = np.flatnonzero(running_replicas(batch, x))
         box = np.asarray(batch.box, float)
         tasks = []
