@@ -11,7 +11,7 @@ set -u
 quick=${1:-}
 export PYTHONPATH=/tmp/site:$PWD
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
-quiet() { grep -v '^Warp\|^Module\|^   CUDA\|^   Devices\|^   Kernel cache\|^     "\|^     /'; }
+source "$(dirname "$0")/quiet.sh"
 if [ -d .old_tree/warpvdw ]; then
   (cd .old_tree && PYTHONPATH=/tmp/site:$PWD python3 -m warpvdw bench --device cuda \
     --shapes 256x4096 --effects full cohesion --steps 30 2>&1 | quiet | tee "$OUT/bench_old.txt")

@@ -6,7 +6,7 @@
 # Warp and the sweep's wheels staged first (../shared/gpu/README.md; carry [".whl"]).
 set -u
 export PYTHONPATH=/tmp/site:$PWD
-quiet() { grep -v '^Warp\|^Module\|^   CUDA\|^   Devices\|^   Kernel cache\|^     "\|^     /\|Warning\|warn('; }
+source "$(dirname "$0")/quiet.sh"
 # first a short run of the same kernels, so that neither timed run pays their compilation
 python3 -m warpvdw run benchmarks/gpu/quench_256.yaml --out /tmp/runs/quench_256_warm \
   --device cuda --quiet --set replicas=1 --set steps=200 2>&1 | quiet | tail -1
