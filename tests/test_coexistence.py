@@ -6,12 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from warpvdw.scenes.coexistence import (BULK_DEPTH, PLATEAU_DEPTH, VAPOUR_RESOLUTION, count_domains,
+from warpvdw.scenes.coexistence import (BULK_DEPTH, DRIFT_TOLERANCE, PLATEAU_DEPTH,
+                                        VAPOUR_RESOLUTION, count_domains,
                                         fit_interface, interface_model,
                                         interface_model_jacobian, judge, judge_phase,
                                         judge_samples, otsu_threshold, phase_threshold,
                                         sample_phases, signed_distance)
 from warpvdw.eos import VanDerWaals, coexistence
+from warpvdw.timeseries import stationarity
 from warpvdw.scenes.measurements import grid_density
 from warpvdw.engine.kernels import lucy_second_moment
 from warpvdw.engine.physics import Physics
@@ -165,6 +167,30 @@ def test_verdicts_on_synthetic_time_series():
     assert v.status == "floor_limited" and math.isnan(v.value) and "floor" in v.reason
     ok = _series(1.1 * VAPOUR_RESOLUTION * floor) + 1e-4 * rng.standard_normal(21)
     assert judge_phase(ok, sep, "vapour", floor=floor).status == "ok"
+
+
+def test_a_significant_drift_below_the_tolerance_is_a_result_with_the_drift_in_its_error():
+    """A long window's drift test sees drifts far below the accuracy asked of a phase; below
+    DRIFT_TOLERANCE of the density the value stands, its error covering the drift."""
+    rng = np.random.default_rng(8)
+    sep = np.ones(41, bool)
+    noise = 1e-6 * rng.standard_normal(41)
+    rise = np.linspace(0.0, 1.0, 41)
+    tiny = 1.3 * (1.0 + 0.5 * DRIFT_TOLERANCE["liquid"] * rise) + noise   # ~0.025 %: significant
+    st = stationarity(tiny)
+    assert not st.stationary and abs(st.drift) < DRIFT_TOLERANCE["liquid"] * 1.3
+    v = judge_phase(tiny, sep, "liquid")
+    assert v.status == "ok" and v.value == pytest.approx(tiny.mean())
+    assert v.error >= abs(st.drift) > 10 * st.error
+    # three times the liquid's tolerance: refused for the liquid, with both numbers said ...
+    big = 1.3 * (1.0 + 6.0 * DRIFT_TOLERANCE["liquid"] * rise) + noise
+    v = judge_phase(big, sep, "liquid")
+    assert v.status == "not_equilibrated" and math.isnan(v.value)
+    assert "allowed 0.1 %" in v.reason and "standard errors" in v.reason
+    # ... but within the vapour's, which is asked for 5 %, not 1 %
+    assert judge_phase(0.1 * big, sep, "vapour").status == "ok"
+    assert judge_phase(0.1 * (1.0 + 12.0 * DRIFT_TOLERANCE["vapour"] * rise) + noise, sep,
+                       "vapour").status == "not_equilibrated"
 
 
 def test_judge_keeps_the_liquid_of_a_slab_whose_vapour_is_not_resolved():

@@ -40,7 +40,8 @@ no_plateau          separated, but the liquid has no bulk region (interfaces too
                     the box: make it larger, see `warpvdw.scenes.bulk_geometry_problems`)
 coarsening          a quench whose domains are still too small to hold a bulk liquid, or
                     whose liquid density still drifts
-not_equilibrated    the liquid density drifts over the window beyond its error
+not_equilibrated    the liquid density drifts over the window beyond its error and beyond
+                    DRIFT_TOLERANCE of its value
 unstable            the replica was frozen by the health check
 pending             not yet run (sweeps)
 ==================  =======================================================================
@@ -90,6 +91,12 @@ PLATEAU_SHARE = 0.75
 #: window. The bulk mean then lies within about half of it of the deep value: within half
 #: the accuracy asked of each phase (1 % liquid, 5 % vapour).
 FLATNESS = {"liquid": 0.01, "vapour": 0.05}
+#: A drift between the window's halves that the drift test finds significant is still no
+#: reason to refuse a phase's density when it is below this share of it: a tenth of the
+#: accuracy asked of each phase (1 % liquid, 5 % vapour). The test alone grows ever stricter
+#: with run length, and the slow fluctuations of the interfaces then fail long runs that drift
+#: by 1e-4 of their density. The quoted error of such a density includes the drift.
+DRIFT_TOLERANCE = {"liquid": 0.001, "vapour": 0.005}
 
 STATUS_VALUES = ("ok", "unstable", "not_separated", "no_plateau", "coarsening",
                  "not_equilibrated", "pending")
@@ -381,10 +388,16 @@ def judge_phase(series, separated, phase: str, *, quench: bool = False, domains=
                            f"the {phase}'s bulk region is not flat: its deeper half differs from "
                            f"its edge by {mean_tilt:+.3g} ({100 * mean_tilt / st.mean:+.2g} %; "
                            f"allowed {100 * FLATNESS[phase]:g} %)")
-    if not st.stationary:
-        return Verdict("coarsening" if quench and phase == "liquid" else "not_equilibrated",
-                       math.nan, math.nan, f"{phase} density {st.reason}")
-    return Verdict("ok", st.mean, st.error, "")
+    if st.stationary:
+        return Verdict("ok", st.mean, st.error, "")
+    reason = f"{phase} density {st.reason}"
+    if math.isfinite(st.drift):
+        if abs(st.drift) <= DRIFT_TOLERANCE[phase] * abs(st.mean):
+            return Verdict("ok", st.mean, math.hypot(st.error, st.drift), "")
+        reason += (f", {100 * st.drift / st.mean:+.2g} % of its value (allowed "
+                   f"{100 * DRIFT_TOLERANCE[phase]:g} %)")
+    return Verdict("coarsening" if quench and phase == "liquid" else "not_equilibrated",
+                   math.nan, math.nan, reason)
 
 
 def judge(liquid, vapour, separated, floor: float, *, quench: bool = False, domains=None,
