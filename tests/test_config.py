@@ -262,3 +262,15 @@ def test_cli_validate(tmp_path, capsys):
     assert "replicas: got 0" in err and "dt: got -1" in err
     assert main(["validate", str(tmp_path / "missing.yaml")]) == 2
     assert "cannot read" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "benchmarks").glob("*/*.yaml")),
+                         ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_benchmark_sweeps_validate(path):
+    """The sweep files the benchmarks and the GPU runs read load, can be judged, and give
+    every temperature a box with a bulk plateau."""
+    cfg = load_sweep(path)
+    assert cfg.text.startswith("#")
+    assert window_size(cfg.params) >= MIN_WINDOW_SAMPLES
+    if cfg.scene == "slab":
+        assert bulk_geometry_problems(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms) == []

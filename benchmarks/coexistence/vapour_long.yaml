@@ -1,6 +1,8 @@
 # vapour_long.yaml: sweeps/phase_diagram.yaml where its vapour was still relaxing
 # (T = 0.8-1.15), run 3.7x longer (t = 345 + 690 instead of 40 + 239), 3 replicas.
-# GPU-sized (estimated 8 min on one H200: warpvdw run ... --dry-run --device cuda).
+# GPU-sized (estimated 8 min on one H200); never run there. Superseded by conduction_5.yaml:
+# on a CPU (docs/phase_diagram.md, 2026-12-17) this file's conductivity, 0.5, biases the
+# vapour at T = 0.9-1.0 by -4 to -6 % however long it runs.
 #
 #   warpvdw run benchmarks/coexistence/vapour_long.yaml --out runs/vapour_long --device cuda
 #
