@@ -226,3 +226,14 @@ def test_a_scene_run_uses_its_neighbour_mode(monkeypatch):
     assert modes == ["cells", "zplanes", "cells"]
     a, b = (results[m].density_histogram for m in ("zplanes", "cells"))
     np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_a_batch_checks_its_cell_keys_at_start_where_it_sorts_with_a_cell_order(monkeypatch):
+    """With ``cell_order_every`` the HashGrid modes' `CellOrder` (and its 32-bit key range) is
+    made when the batch is; the cell list, which is that order already, needs none."""
+    import warpvdw.engine.cell_order as cell_order
+    monkeypatch.setattr(cell_order, "_INT32_KEYS", 1)
+    with pytest.raises(ValueError, match="cell order: 3 replicas x .* overflow"):
+        _batch(100, mode="zplanes")
+    assert _batch(0, mode="zplanes").grid._cell_order is None
+    assert _batch(100, mode="cells").grid._cell_order is None

@@ -187,8 +187,8 @@ class Batch:
         self.replica = arr(np.repeat(np.arange(R, dtype=np.int32), N), wp.int32)
         #: (R N,) each stored particle's original index (`warpvdw.engine.cell_order`)
         self.particle_id = arr(np.arange(n, dtype=np.int32), wp.int32)
-        if self.cell_order_every and self.grid.mode != "cells":
-            self.grid.cell_order(self.x, self.replica)   # its sort made now (key range checked)
+        if self.cell_order_every:
+            self.grid.prepare_cell_order()
         self._permute_scratch: dict = {}
         self.status = wp.zeros(R, dtype=wp.int32, device=dev)
         self.failed_step = arr(np.full(R, _INT_MAX, dtype=np.int32), wp.int32)

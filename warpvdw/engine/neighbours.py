@@ -382,10 +382,15 @@ class NeighbourGrid:
         if self.mode == "cells":
             self.build(x, replica)
             return self.cell_list.order
-        if self._cell_order is None:
+        self.prepare_cell_order()
+        return self._cell_order.sort(x, replica)
+
+    def prepare_cell_order(self) -> None:
+        """Make the `CellOrder` that `cell_order` sorts with in the HashGrid modes now, so that
+        its key range is checked at start; nothing for the cell list, which is that order."""
+        if self.mode != "cells" and self._cell_order is None:
             self._cell_order = CellOrder(self.n_replicas, self.cells, self.inv_cell, self.n,
                                          self.dim, self._scalar, self.device)
-        return self._cell_order.sort(x, replica)
 
 
 @functools.lru_cache(maxsize=None)
