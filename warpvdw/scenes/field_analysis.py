@@ -79,12 +79,15 @@ def analyse_replicas(positions, masses, box, h: float, spectrum: bool, functions
     Returns:
         k lists, one row per function.
     """
-    out = []
-    for x, m in zip(positions, masses):
-        field, cell, *shot = replica_field(x, m, box, h, spectrum)
-        shot = shot[0] if shot else None
-        out.append([f(field, cell, shot) for f in functions])
-    return out
+    return [_apply(functions, replica_field(x, m, box, h, spectrum))
+            for x, m in zip(positions, masses)]
+
+
+def _apply(functions, field) -> list:
+    """Each field function's row for one replica's ``field``: (field, cell[, shot_noise])."""
+    grid, cell, *shot = field
+    shot = shot[0] if shot else None
+    return [f(grid, cell, shot) for f in functions]
 
 
 class FieldAnalyses:
@@ -120,11 +123,10 @@ class FieldAnalyses:
         R, h = batch.n_replicas, batch.physics.h
         if self.workers == 0:
             rows = [[None] * R for _ in functions]
-            for r, f in enumerate(replica_fields(batch, spectrum=self.spectrum)):
-                if f is not None:
-                    shot = f[2] if len(f) > 2 else None
-                    for k, fn in enumerate(functions):
-                        rows[k][r] = fn(f[0], f[1], shot)
+            for r, field in enumerate(replica_fields(batch, spectrum=self.spectrum)):
+                if field is not None:
+                    for k, row in enumerate(_apply(functions, field)):
+                        rows[k][r] = row
             self._hand_out(index, rows)
             return
         if self._pool is None:
