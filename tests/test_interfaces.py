@@ -27,6 +27,7 @@ from warpvdw.scenes.measurements import (
     slab_profile_model,
     surface_tension_from_profile,
     surface_tension_from_tensor,
+    temperature_sums,
 )
 from warpvdw.scenes.parameters import SceneParameters
 from warpvdw.scenes.runner import run_scene
@@ -102,6 +103,31 @@ def test_density_profile_conserves_mass_and_recentres():
     # the band now sits in the middle of the box
     assert abs(np.sum(x * rho) / np.sum(rho) - 20.0) < 0.5
     assert rho[64] > 5 * rho[0]
+
+
+def test_temperature_sums_by_particle_loop():
+    """Against a particle-by-particle loop: the recentring wraps particles across x = 0 and
+    x = L_x (x just below L_x, at 0, negative), each lands in the bin its shifted x gives."""
+    rng = np.random.default_rng(4)
+    box = np.array([30.0, 9.0])
+    n_bins = 16
+    pos = rng.random((300, 2)) * box
+    pos[:3, 0] = [0.0, 30.0 - 1e-9, 29.5]
+    m = rng.uniform(0.2, 0.4, 300)
+    T = rng.uniform(0.5, 1.5, 300)
+    centre = 27.0                                 # moved to 15: x -> x - 12 (mod 30)
+    mT, msum = temperature_sums(pos, m, T, box, n_bins, centre)
+    want_mT, want_m = np.zeros(n_bins), np.zeros(n_bins)
+    for x, mi, Ti in zip(pos[:, 0], m, T):
+        xs = (x - 12.0) % 30.0
+        b = int(xs // (30.0 / n_bins))
+        want_mT[b] += mi * Ti
+        want_m[b] += mi
+    np.testing.assert_allclose(mT, want_mT, rtol=1e-12)
+    np.testing.assert_allclose(msum, want_m, rtol=1e-12)
+    # uncentred: the bins of the raw x
+    _, m0 = temperature_sums(pos, m, T, box, n_bins)
+    assert m0[0] == pytest.approx(m[(pos[:, 0] < 30.0 / n_bins)].sum())
 
 
 def test_disc_radius_of_particle_disc():
@@ -314,6 +340,13 @@ def test_tiny_slab_run_through_run_scene():
     box = np.array([28.0, 11.0])
     mass = ds.density_profile.isel(temperature=0, M=0).sum("x_bin").values * box[0] / 128 * box[1]
     np.testing.assert_allclose(mass, 200.0, rtol=1e-3)
+    # the thermostat holds the mass-weighted mean temperature at the target, so the liquid's
+    # bins (most of the mass; a bin can be empty in three samples: NaN) sit near it
+    temp = ds.temperature_profile.isel(temperature=0, M=0).values
+    assert ds.temperature_profile.attrs["reduced_units"] == "energy / k_b"
+    liquid = temp[:, 56:72]
+    assert np.isfinite(liquid).sum() >= 0.75 * liquid.size
+    np.testing.assert_allclose(np.nanmean(liquid, axis=1), float(ds.temperature[0]), rtol=0.05)
 
 
 def test_tiny_droplet_and_quench_runs():

@@ -29,7 +29,10 @@
   centre at 0.5): ``density_profile`` (the SPH mass-density field averaged over y, exact
   projected kernel, so the vapour is not held at the particle floor m W(0, h)),
   ``pressure_normal_profile`` and ``pressure_tangential_profile`` (per-particle virial,
-  each pair split half to each particle).
+  each pair split half to each particle), and ``temperature_profile``, the mass-weighted
+  mean particle temperature T(x) = sum m_i T_i / sum m_i over the particles whose recentred
+  x falls in each bin, summed over the window's samples (how far the thermostat's one factor
+  a replica, eq. (6), leaves the liquid and the vapour from the target).
 
 - ``droplet`` / ``bubble`` (`DropletObserver`, 2D): the radius R = sqrt(A / pi) of the area
   where the SPH density field exceeds the midpoint of the inside and outside densities, and the
@@ -90,6 +93,7 @@ __all__ = [
     "projected_kernel",
     "periodic_centre",
     "density_profile",
+    "temperature_sums",
     "slab_profile_model",
     "fit_slab_profile",
     "surface_tension_from_profile",
@@ -210,6 +214,27 @@ def density_profile(positions, masses, box, h, n_bins: int = PROFILE_BINS, centr
         w = m[k:k + chunk, None] * projected_kernel(d, h, dim)
         rho += np.bincount(idx.ravel(), weights=w.ravel(), minlength=n_bins)
     return grid, rho / transverse
+
+
+def temperature_sums(positions, masses, temperatures, box, n_bins: int = PROFILE_BINS,
+                     centre: float | None = None):
+    """Per x bin of one replica, the sums of m_i T_i and of m_i over the particles in it.
+
+    Args:
+        positions: (N, d); masses, temperatures: (N,); box: (d,).
+        centre: slab centre along x to move to L_x / 2 (None: no shift).
+    Returns:
+        (sum_mT (n_bins,), sum_m (n_bins,)); their ratio is the mass-weighted mean
+        temperature of each bin (NaN where a bin holds no particle).
+    """
+    Lx = float(np.asarray(box, float)[0])
+    x = np.asarray(positions, float)[:, 0]
+    if centre is not None:
+        x = x - centre + 0.5 * Lx
+    k = np.minimum((_wrap(x, Lx) / Lx * n_bins).astype(int), n_bins - 1)
+    m = np.asarray(masses, float)
+    return (np.bincount(k, weights=m * np.asarray(temperatures, float), minlength=n_bins),
+            np.bincount(k, weights=m, minlength=n_bins))
 
 
 def slab_profile_model(x, rho_l, rho_g, x1, x2, w):
@@ -494,6 +519,8 @@ class SlabObserver:
         self.pt = []             # (R, n_bins) virial transverse profile
         self.virial = []         # (R, d, d) box-integrated virial tensor
         self.field = []          # (R, d, d) box-integrated local-field tensor
+        self.mT = []             # (R, n_bins) sum of m_i T_i per bin
+        self.m = []              # (R, n_bins) sum of m_i per bin
         self.box = None
         self._profiles = None    # DensityProfiles of the batch, made at the first sample
 
@@ -525,6 +552,11 @@ class SlabObserver:
             table = projected_kernel_table(float(batch.physics.h), batch.dim)[1]
             self._profiles = DensityProfiles(batch, nb, table)
         prof[ok] = self._profiles(batch, centres)[ok]   # = density_profile, on the device
+        mT = np.zeros((R, nb))
+        m = np.zeros((R, nb))
+        for r in np.flatnonzero(ok):
+            mT[r], m[r] = temperature_sums(a["positions"][r], a["masses"][r],
+                                           a["temperature"][r], box, nb, centres[r])
         for r in np.flatnonzero(ok) if tensor else ():
             x = a["positions"][r]
             c = centres[r]
@@ -541,6 +573,8 @@ class SlabObserver:
         self.pt.append(pt)
         self.virial.append(vir)
         self.field.append(fld)
+        self.mT.append(mT)
+        self.m.append(m)
 
     def finish(self, batch) -> dict:
         box = np.asarray(batch.box, float)
@@ -557,6 +591,13 @@ class SlabObserver:
             pt = np.mean(self.pt, axis=0)
             vir = np.mean(self.virial, axis=0)
             fld = np.mean(self.field, axis=0)
+        temperature = np.full((R, nb), np.nan)
+        # (fewer sums than profiles: resumed from a checkpoint written before they were kept)
+        if self.m and len(self.m) == len(self.profiles):
+            mT, m = np.sum(self.mT, axis=0), np.sum(self.m, axis=0)
+            np.divide(mT, m, out=temperature, where=m > 0)
+            # a replica frozen during the window has no samples after it: its sums stop there
+            temperature[~np.isfinite(prof).all(axis=1)] = np.nan
         fits = [fit_slab_profile(x_frac * box[0], prof[r], box[0]) for r in range(R)]
 
         def col(key):
@@ -577,6 +618,10 @@ class SlabObserver:
             "pressure_tangential_profile": Measurement(pt, ("x_bin",), coords, dict(
                 long_name=f"transverse P_yy(x) of the per-particle virial, mean over the {half}",
                 **pu)),
+            "temperature_profile": Measurement(temperature, ("x_bin",), coords, dict(
+                long_name=f"mass-weighted mean particle temperature T(x) of the particles in "
+                          f"each x bin (recentred on the slab), over the {half}",
+                **U.TEMPERATURE)),
             "rho_liquid_profile": Measurement(col("rho_liquid"), attrs=dict(
                 long_name="liquid density rho_l of the eq. (4) fit to density_profile", **dens)),
             "rho_gas_profile": Measurement(col("rho_gas"), attrs=dict(
