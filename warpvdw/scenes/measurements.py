@@ -31,8 +31,8 @@
   ``pressure_normal_profile`` and ``pressure_tangential_profile`` (per-particle virial,
   each pair split half to each particle), and ``temperature_profile``, the mass-weighted
   mean particle temperature T(x) = sum m_i T_i / sum m_i over the particles whose recentred
-  x falls in each bin, summed over the window's samples (how far the thermostat's one factor
-  a replica, eq. (6), leaves the liquid and the vapour from the target).
+  x falls in each bin, summed over the window's samples (how far the scaling thermostat's one
+  factor a replica, paper section 6, leaves the liquid and the vapour from the target).
 
 - ``droplet`` / ``bubble`` (`DropletObserver`, 2D): the radius R = sqrt(A / pi) of the area
   where the SPH density field exceeds the midpoint of the inside and outside densities, and the
