@@ -1,0 +1,72 @@
+"""A uniform liquid (no interface) at the exact coexistence liquid density: its mean pair-virial
+pressure and the spread and correlation of the particles' densities and temperatures, for one
+heat conductivity. Asks whether the conductivity bias of the slabs (docs/phase_diagram.md,
+"The vapour at T = 0.7, and the temperature profile") is a change of the bulk equation of
+state. m = 0.25, h = 3, H = 6, eta = 0.5, RKL2 conduction, dt 0.09, particles on a jittered
+square lattice; 1500 steps, then 40 samples 50 steps apart.
+
+    python benchmarks/coexistence/bulk_pressure.py --conductivity 0.5 [--temperature 0.9]
+        [--box 18] [--device cpu]
+
+Prints one line: N, box, mean pressure +- error (from 10 blocks of 4 samples) against the van
+der Waals p(rho, T), the density shift at fixed pressure that the difference means, sd(T),
+sd(rho), corr(rho, T) and the wall time. On this project's CPU (2026-12-17): 270 s a run.
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from warpvdw import Batch, Physics
+from warpvdw.engine.virial import particle_virials
+from warpvdw.eos import VanDerWaals
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--conductivity", type=float, required=True)
+    ap.add_argument("--temperature", type=float, default=0.9)
+    ap.add_argument("--box", type=float, default=18.0, help="side before rounding to a lattice")
+    ap.add_argument("--device", default="cpu")
+    args = ap.parse_args(argv)
+    fluid = VanDerWaals()
+    T = args.temperature
+    if not 0 < T < fluid.critical_temperature:
+        ap.error(f"--temperature: got {T}; allowed: 0 < T < T_c = {fluid.critical_temperature:.4f}")
+    rho0, m = fluid.coexistence(T).rho_liquid, 0.25
+    n_side = int(round(np.sqrt(rho0 * args.box ** 2 / m)))
+    L = np.sqrt(n_side ** 2 * m / rho0)                  # the exact density on a whole lattice
+    g = (np.arange(n_side) + 0.5) / n_side * L
+    rng = np.random.default_rng(0)
+    pos = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2) + rng.normal(0, 0.05, (n_side ** 2, 2))
+    physics = Physics(h=3.0, H=6.0, eta=0.5, conductivity=args.conductivity,
+                      conduction_scheme="sts")
+    batch = Batch(pos[None], temperature=np.array([T]), masses=np.full((1, len(pos)), m),
+                  box=(L, L), target_temperature=T, physics=physics, dt=0.09, device=args.device)
+    t0 = time.time()
+    batch.step(1500)
+    pressure, cov, sd_T, sd_rho = [], [], [], []
+    for _ in range(40):
+        batch.step(50)
+        w = particle_virials(batch)[0]
+        pressure.append(np.trace(w.sum(0)) / 2 / L ** 2)
+        st = batch.state()
+        rho, temp = st["density"][0], st["temperature"][0]
+        cov.append(np.cov(rho, temp)[0, 1])
+        sd_T.append(temp.std())
+        sd_rho.append(rho.std())
+    blocks = np.mean(np.reshape(pressure, (10, 4)), axis=1)
+    p_mean, p_err = blocks.mean(), blocks.std(ddof=1) / np.sqrt(len(blocks))
+    p_vdw = fluid.pressure(rho0, T)
+    dp_drho = fluid.dp_drho(rho0, T)
+    print(f"conductivity {args.conductivity}: N {len(pos)}, box {L:.3f}, P {p_mean:.5f} +- "
+          f"{p_err:.5f} (vdW {p_vdw:.5f}): density shift at fixed P "
+          f"{-(p_mean - p_vdw) / dp_drho / rho0 * 100:+.3f} %; sd(T) {np.mean(sd_T):.4f}, "
+          f"sd(rho) {np.mean(sd_rho):.4f}, corr(rho, T) "
+          f"{np.mean(cov) / np.mean(sd_T) / np.mean(sd_rho):+.3f} ({time.time() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
