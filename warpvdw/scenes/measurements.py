@@ -216,6 +216,16 @@ def density_profile(positions, masses, box, h, n_bins: int = PROFILE_BINS, centr
     return grid, rho / transverse
 
 
+def _x_bins(positions, box, n_bins: int = PROFILE_BINS, centre: float | None = None):
+    """(N,) int: the x bin (of ``n_bins`` across L_x) of each particle of one replica, after
+    moving ``centre`` (None: no shift) to L_x / 2. Positions: (N, d); box: (d,)."""
+    Lx = float(np.asarray(box, float)[0])
+    x = np.asarray(positions, float)[:, 0]
+    if centre is not None:
+        x = x - centre + 0.5 * Lx
+    return np.minimum((np.mod(x, Lx) / Lx * n_bins).astype(int), n_bins - 1)
+
+
 def temperature_sums(positions, masses, temperatures, box, n_bins: int = PROFILE_BINS,
                      centre: float | None = None):
     """Per x bin of one replica, the sums of m_i T_i and of m_i over the particles in it.
@@ -227,11 +237,7 @@ def temperature_sums(positions, masses, temperatures, box, n_bins: int = PROFILE
         (sum_mT (n_bins,), sum_m (n_bins,)); their ratio is the mass-weighted mean
         temperature of each bin (NaN where a bin holds no particle).
     """
-    Lx = float(np.asarray(box, float)[0])
-    x = np.asarray(positions, float)[:, 0]
-    if centre is not None:
-        x = x - centre + 0.5 * Lx
-    k = np.minimum((_wrap(x, Lx) / Lx * n_bins).astype(int), n_bins - 1)
+    k = _x_bins(positions, box, n_bins, centre)
     m = np.asarray(masses, float)
     return (np.bincount(k, weights=m * np.asarray(temperatures, float), minlength=n_bins),
             np.bincount(k, weights=m, minlength=n_bins))
@@ -563,8 +569,7 @@ class SlabObserver:
             w = virials[r]
             vir[r] = w.sum(axis=0)
             fld[r] = _field(batch, a, r).sum(axis=0)
-            xs = np.mod(x[:, 0] - c + 0.5 * box[0], box[0])
-            k = np.minimum((xs / box[0] * nb).astype(int), nb - 1)
+            k = _x_bins(x, box, nb, c)
             pn[r] = np.bincount(k, weights=w[:, 0, 0], minlength=nb) / bin_volume
             ptr = np.mean([w[:, t, t] for t in range(1, d)], axis=0)
             pt[r] = np.bincount(k, weights=ptr, minlength=nb) / bin_volume
