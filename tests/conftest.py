@@ -25,6 +25,23 @@ batch_size: 4
 """
 
 
+@pytest.fixture
+def dashboard_port_taken():
+    """Port 8787, distributed's default dashboard port, held by another listener during the
+    test, as another sweep or a notebook on the machine would hold it (left as it is when
+    something holds it already)."""
+    import socket
+
+    sock = socket.socket()
+    try:
+        sock.bind(("", 8787))
+        sock.listen(1)
+    except OSError:
+        pass
+    yield 8787
+    sock.close()
+
+
 @pytest.fixture(scope="session")
 def device():
     return "cpu"

@@ -359,9 +359,10 @@ def _alive(pgid: int) -> bool:
     return False
 
 
-def test_a_job_sbatch_refuses_is_one_line(tmp_path, fake_slurm, capsys):
+def test_a_job_sbatch_refuses_is_one_line(tmp_path, fake_slurm, capsys, dashboard_port_taken):
     """sbatch refusing the job (a wrong account, say) ends the run at once, in one line with
-    sbatch's own words, instead of a run that waits for workers that never come."""
+    sbatch's own words, instead of a run that waits for workers that never come; also when
+    the default dashboard port is taken (the scheduler then takes another, without a warning)."""
     (tmp_path / "bin" / "sbatch").write_text(
         '#!/bin/bash\necho "sbatch: error: Batch job submission failed: Invalid account or '
         'account/partition combination specified" >&2\nexit 1\n')

@@ -422,14 +422,16 @@ def test_local_cpu_workers_are_forked_with_warpvdw_loaded(fork):
     assert len(loaded) == 2 and set(loaded.values()) == {fork}
 
 
-def test_cpu_runs_use_every_core_by_default(tmp_path, monkeypatch, capsys):
+def test_cpu_runs_use_every_core_by_default(tmp_path, monkeypatch, capsys, dashboard_port_taken):
     """`warpvdw run` on the CPU: one worker process per core (2 here, whatever the machine),
-    a tiling cut for them, and the same numbers as a run in turn."""
+    a tiling cut for them, and the same numbers as a run in turn. Its local cluster does not
+    warn when the default dashboard port is taken (a second sweep on the machine)."""
     monkeypatch.setattr(warpvdw.sweep.run, "usable_cores", lambda: 2)
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
     path = write(tmp_path / "tiny.yaml", TINY.replace("batch_size: 4\n", ""))
     assert main(["run", str(path), "--out", str(tmp_path / "auto"), "--quiet"]) == 0
-    report = capsys.readouterr().out
+    report, err = capsys.readouterr()
+    assert "already in use" not in err, err
     assert "2 batches at a time, one worker process per CPU core" in report
     manifest = json.loads((tmp_path / "auto" / "manifest.json").read_text())
     assert len(manifest["batches"]) == 2        # M = 0 and M = 1: one batch a core

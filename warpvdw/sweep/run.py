@@ -241,9 +241,12 @@ def _dask_client(where: "_Where", resources: dict | None, fork: bool = False):
                             "s" if cl.jobs != 1 else "")
                 log.info("SLURM job script:\n%s", cluster.job_script())
             else:
+                # no dashboard; the scheduler's HTTP server still starts, so on a free port:
+                # at the default 8787, taken by another sweep or notebook, distributed warns
                 cluster = LocalCluster(n_workers=where.workers,
                                        threads_per_worker=cl.threads_per_worker, processes=True,
-                                       dashboard_address=None, resources=resources)
+                                       dashboard_address=":0", scheduler_kwargs={"dashboard": False},
+                                       resources=resources)
                 client = Client(cluster)
             try:
                 yield client

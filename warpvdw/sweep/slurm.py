@@ -32,6 +32,7 @@ import logging
 import os
 import shutil
 import time
+import warnings
 
 from warpvdw.sweep.config import Cluster, walltime_seconds
 from warpvdw.sweep.directory import SweepError
@@ -134,7 +135,11 @@ def start_cluster(cl: Cluster):
 
     jq = _jobqueue()
     # the scheduler (here, in this process) reads it when it starts
-    with dask.config.set({"distributed.scheduler.allowed-failures": cl.retries}):
+    # the dashboard takes 8787 if free, else another port (the run logs its link), without
+    # distributed's three-line warning on stderr
+    with dask.config.set({"distributed.scheduler.allowed-failures": cl.retries}), \
+            warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
         cluster = jq.SLURMCluster(name=JOB_NAME, **slurm_options(cl))
     try:
         # submit now, here (what scale() would do in the background), so that sbatch
