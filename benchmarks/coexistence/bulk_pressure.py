@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from warpvdw import Batch, Physics
+from warpvdw import Batch, Effects, Physics
 from warpvdw.engine.virial import particle_virials
 from warpvdw.eos import VanDerWaals
 
@@ -34,14 +34,21 @@ def main(argv=None) -> int:
     T = args.temperature
     if not 0 < T < fluid.critical_temperature:
         ap.error(f"--temperature: got {T}; allowed: 0 < T < T_c = {fluid.critical_temperature:.4f}")
+    try:
+        physics = Physics(h=3.0, H=6.0, eta=0.5, conductivity=args.conductivity,
+                          conduction_scheme="sts")
+    except ValueError as exc:
+        ap.error(" ".join(str(exc).split()))
     rho0, m = fluid.coexistence(T).rho_liquid, 0.25
     n_side = int(round(np.sqrt(rho0 * args.box ** 2 / m)))
     L = np.sqrt(n_side ** 2 * m / rho0)                  # the exact density on a whole lattice
+    reach = physics.max_support(Effects.from_physics(physics, [0.0]))
+    if not L >= 2 * reach:
+        ap.error(f"--box: got {args.box:g} (a lattice of side {L:.4g}); allowed: a side >= "
+                 f"2 x the longest support = {2 * reach:g}")
     g = (np.arange(n_side) + 0.5) / n_side * L
     rng = np.random.default_rng(0)
     pos = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2) + rng.normal(0, 0.05, (n_side ** 2, 2))
-    physics = Physics(h=3.0, H=6.0, eta=0.5, conductivity=args.conductivity,
-                      conduction_scheme="sts")
     batch = Batch(pos[None], temperature=np.array([T]), masses=np.full((1, len(pos)), m),
                   box=(L, L), target_temperature=T, physics=physics, dt=0.09, device=args.device)
     t0 = time.time()
