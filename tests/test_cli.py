@@ -66,7 +66,7 @@ def test_examples_lists_prints_and_copies_without_overwriting(tmp_path, capsys):
     assert "1 already there" in out and mine.read_text() == "# my edits\n"
     assert (tmp_path / "quick.yaml").read_text() == repo_quick.read_text()
     assert main(["examples", "nope"]) == 2
-    assert "allowed: gradient_M, phase_diagram, quench, quick" in capsys.readouterr().err
+    assert "allowed: critical_point, gradient_M, phase_diagram, quench, quick" in capsys.readouterr().err
 
 
 def test_log_levels_v_and_q(tmp_path, capsys):
@@ -127,3 +127,16 @@ def test_bench_times_every_neighbour_mode_in_2d_and_3d(tmp_path, capsys):
         main(["bench", "--device", "cpu", "--dim", "3", "--neighbour-modes", "zplanes"])
     assert exc.value.code == 2
     assert "--neighbour-modes: got zplanes with --dim 3" in capsys.readouterr().err
+
+
+def test_a_closed_pipe_is_quiet(tmp_path):
+    """`warpvdw ... | head` that closes the pipe early: exit 141 like cat, no traceback."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "warpvdw", "examples", "phase_diagram"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the child writes: its first write meets a closed pipe
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, err
+    assert err == ""

@@ -229,7 +229,7 @@ def test_validate_scene_parameters():
 
 
 @pytest.mark.parametrize("name", ["quick.yaml", "phase_diagram.yaml", "quench.yaml",
-                                  "gradient_M.yaml"])
+                                  "gradient_M.yaml", "critical_point.yaml"])
 def test_shipped_sweeps_validate(name):
     cfg = load_sweep(REPO / "sweeps" / name)
     assert cfg.text.startswith("#")
@@ -246,6 +246,11 @@ def test_shipped_sweeps_validate(name):
         assert window_size(cfg.params) >= MIN_WINDOW_SAMPLES
     if name == "quench.yaml":
         assert cfg.scene == "quench" and cfg.params.n_particles <= 500
+    if name == "critical_point.yaml":  # the corrected critical fit needs five temperatures
+        assert cfg.scene == "slab" and len(cfg.temperatures) >= 5 and cfg.replicas >= 2
+        assert cfg.params.conductivity == 5.0 and cfg.params.conduction_scheme == "sts"
+        assert bulk_geometry_problems(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms) == []
+        assert window_size(cfg.params) >= MIN_WINDOW_SAMPLES
 
 
 def test_cli_validate(tmp_path, capsys):
@@ -274,3 +279,15 @@ def test_benchmark_sweeps_validate(path):
     assert window_size(cfg.params) >= MIN_WINDOW_SAMPLES
     if cfg.scene == "slab":
         assert bulk_geometry_problems(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms) == []
+
+
+def test_validate_counts_the_batches_run_cuts_on_a_cpu():
+    """`warpvdw validate` tells the tiling `warpvdw run` uses by default, one worker a core:
+    ten points on two workers are two batches of five, on one worker one batch."""
+    cfg = load_sweep(REPO / "sweeps" / "critical_point.yaml")
+    assert cfg.batch_size is None and cfg.n_points == 10
+    two = describe_sweep(cfg, device="cpu", n_workers=2)
+    assert two.endswith("in 2 batches (<= 5 replicas a batch, default for cpu with 2 worker "
+                        "processes)"), two
+    assert describe_sweep(cfg, device="cpu").endswith("in 1 batch (<= 64 replicas a batch, "
+                                                      "default for cpu)")

@@ -16,6 +16,7 @@
 import argparse
 import dataclasses
 import logging
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -151,6 +152,7 @@ def _print_summary(ds) -> None:
 
 
 def cmd_validate(args) -> int:
+    from warpvdw.engine.device import usable_cores
     from warpvdw.problems import ConfigError
     from warpvdw.sweep.config import load_sweep
     from warpvdw.sweep.plan import describe_sweep
@@ -160,7 +162,8 @@ def cmd_validate(args) -> int:
     problems = run_problems(cfg)
     if problems:
         raise ConfigError(problems, args.sweep)
-    print(f"{args.sweep}: ok ({describe_sweep(cfg)})")
+    # the tiling `warpvdw run` cuts by default: one worker process a core on a CPU
+    print(f"{args.sweep}: ok ({describe_sweep(cfg, n_workers=usable_cores())})")
     return 0
 
 
@@ -202,12 +205,14 @@ def cmd_examples(args) -> int:
             print("copy them out: warpvdw examples [NAME ...] --to DIR")
             return 0
         if args.to is None:
-            for name in args.names:
-                print(example_text(name), end="")
+            texts = [example_text(name) for name in args.names]
+            print("".join(texts), end="")
             return 0
         written = copy_examples(args.names, Path(args.to))
     except KeyError as exc:
         raise UsageError(exc.args[0]) from None
+    except BrokenPipeError:
+        raise
     except OSError as exc:
         raise UsageError(f"--to {args.to}: {exc.strerror or exc}; allowed: a folder you can "
                          "write to") from None
@@ -376,6 +381,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"\ninterrupted{_resume_hint(args)}", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (`warpvdw ... | head`): quietly, like cat
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except (UsageError, ConfigError, OutputError) as exc:   # the user's input: one line, no trace
         print(f"error: {exc}" if isinstance(exc, (UsageError, OutputError)) else str(exc),
               file=sys.stderr)

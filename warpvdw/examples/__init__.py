@@ -5,6 +5,8 @@ this folder): `warpvdw examples` lists them and copies them out.
 - ``quench.yaml``: the paper's quench experiment on the CPU.
 - ``phase_diagram.yaml``: the production coexistence curve, GPU-sized.
 - ``gradient_M.yaml``: interface width against M (28 min on a 2-core CPU; a GPU is better).
+- ``critical_point.yaml``: slabs at T = 0.9-1.1 with two replicas, for the critical fit (2.2 h
+  on a 2-core CPU).
 
 Each file's header says what it is for, the device it is sized for and its measured time.
 """

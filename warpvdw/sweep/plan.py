@@ -221,10 +221,12 @@ def resolve_time_step(cfg: SweepConfig) -> SweepConfig:
                                dt_limiting_effect=ts.limiting)
 
 
-def describe_sweep(cfg: SweepConfig, device: str | None = None, batch_size: int | None = None) -> str:
+def describe_sweep(cfg: SweepConfig, device: str | None = None, batch_size: int | None = None,
+                   n_workers: int = 1) -> str:
     """One line, e.g. ``"quench, 5 temperatures x 2 M x 4 replicas = 40 points in 3 batches
     (<= 64 replicas a batch, cpu)"``. The batch count uses ``batch_size`` (default: the
-    file's, else the default for ``device`` or the file's device when that can be seen)."""
+    file's, else the default for ``device`` or the file's device when that can be seen, on a
+    CPU the tiling `cpu_batch_size` cuts for ``n_workers`` worker processes)."""
     nT, nM = len(cfg.temperatures), len(cfg.Ms)
     head = (f"{cfg.scene}, {nT} temperature{'s' if nT != 1 else ''} x {nM} M x "
             f"{cfg.replicas} replica{'s' if cfg.replicas != 1 else ''} = {cfg.n_points} "
@@ -234,8 +236,12 @@ def describe_sweep(cfg: SweepConfig, device: str | None = None, batch_size: int 
     if size is None:
         try:
             dev = resolve_device(device or cfg.device)
-            size = default_batch_size(cfg.params, dev)
-            where = f", default for {dev}"
+            if n_workers > 1 and not dev.startswith("cuda"):
+                size = cpu_batch_size(cfg, n_workers)
+                where = f", default for {dev} with {n_workers} worker processes"
+            else:
+                size = default_batch_size(cfg.params, dev)
+                where = f", default for {dev}"
         except Exception:
             return f"{head}; batches sized at run time on {device or cfg.device}"
     n = len(plan_batches(cfg, size))
