@@ -241,7 +241,8 @@ def test_shipped_sweeps_validate(name):
         assert cfg.scene == "slab" and cfg.temperatures == (0.8,) and cfg.Ms == (1.0, 8.0, 21.0)
     if name == "phase_diagram.yaml":
         assert cfg.scene == "slab" and len(cfg.temperatures) >= 10 and len(cfg.Ms) >= 2
-        assert min(cfg.temperatures) == 0.5 and max(cfg.temperatures) == 1.15
+        assert min(cfg.temperatures) == 0.5 and max(cfg.temperatures) == 1.1
+        assert cfg.params.conductivity == 5.0 and cfg.params.conduction_scheme == "sts"
         assert bulk_geometry_problems(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms) == []
         assert window_size(cfg.params) >= MIN_WINDOW_SAMPLES
     if name == "quench.yaml":

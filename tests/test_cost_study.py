@@ -66,6 +66,26 @@ def test_full_rows_are_the_reports_table_and_half_rows_cost_less(cost_study, sla
     assert any(r["n_liquid_ok"] > 0 for r in full), "the cold slab's liquid should be trusted"
 
 
+def test_a_run_cut_short_shares_its_wall_time_among_its_finished_points(cost_study, slab_run,
+                                                                        monkeypatch):
+    """A sweep whose batch at T = 0.7 is pending: its rows are T = 0.6's alone, and the wall
+    time given (that of the finished batches) is per finished (T, M) point, not over all."""
+    ds = open_sweep(slab_run).load()
+    status = ds.status.transpose("temperature", "M", "replica").values.astype(str).copy()
+    status[1] = "pending"
+    ds["status"] = (("temperature", "M", "replica"), status)
+
+    class Opened:
+        def load(self):
+            return ds
+
+    monkeypatch.setattr(cost_study, "open_sweep", lambda run_dir: Opened())
+    rows = cost_study.study_rows(slab_run, wall_s=100.0)
+    assert {r["temperature"] for r in rows} == {0.6} and len(rows) == 2
+    full = next(r for r in rows if r["length"] == "full")
+    assert full["seconds_per_state_point"] == pytest.approx(100.0)
+
+
 def test_rejudged_keeps_unstable_replicas_and_retakes_the_rest(cost_study, slab_run):
     ds = open_sweep(slab_run).load()
     status = ds.status.transpose("temperature", "M", "replica").values.astype(str).copy()

@@ -11,7 +11,8 @@
 # running sweep. Warp and the other wheels must be staged first (../shared/gpu/README.md).
 set -u
 wait_s=$1; name=$2; sweep=$3; shift 3
-overrides=$(printf " %q" "$@")   # passed to warpvdw run, quoted for the inner shell
+overrides=""   # passed to warpvdw run, quoted for the inner shell (none: no empty argument)
+[ $# -eq 0 ] || overrides=$(printf " %q" "$@")
 export PYTHONPATH=/tmp/site:/tmp/code
 runs=/tmp/runs; rc_file=$runs/$name.rc; log=$runs/$name.log
 mkdir -p "$runs" "$OUT/runs"

@@ -1,12 +1,13 @@
-# conduction_5.yaml: sweeps/phase_diagram.yaml with heat conduction ten times faster
+# conduction_5.yaml: phase_diagram_k05.yaml (conductivity 0.5) with heat conduction ten times faster
 # (conductivity 5, RKL2 super-time-stepped so that the step stays acoustic-sized), over
 # T = 0.5-1.1 in the box that T = 1.1 needs (T = 1.15 needs 162 x 20, 2.3x the particles),
 # 4 replicas, t = 272 + 634. Why: on a CPU (docs/phase_diagram.md, 2026-12-17) the slab at
 # T = 0.9 gave a liquid 0.47 % and a vapour 4.9-5.8 % below the exact binodal at conductivity
 # 0.5, 0.17 % and 0.7 % at 2, 0.04 % and +0.3 % above at 5: the bias taken for SPH's
-# resolution is slow heat transport. GPU-sized (80 replicas of 3629 particles, 20000 steps,
-# 4 RKL2 stages: estimated 11 min on one H200 from the 2026-12-15 run's 2.0e7 particle-steps/s
-# at this neighbour count and RKL2's 2.3x a step on a CPU); not yet run on a GPU.
+# resolution is slow heat transport. GPU-sized: with `--set replicas=2` (40 replicas of 3629
+# particles, 20000 steps, 4 RKL2 stages) 382 s on one NVIDIA H100 80GB (2026-12-17); that run
+# is sweeps/phase_diagram.yaml now (docs/phase_diagram.md, "Conductivity 5 on a GPU"). With
+# 4 replicas as written: not yet run (est. 6-13 min: the GPU was far from full at 2).
 #
 #   warpvdw run benchmarks/coexistence/conduction_5.yaml --out runs/conduction_5 --device cuda
 #   warpvdw analyze runs/conduction_5 --out runs/conduction_5/report

@@ -4,8 +4,9 @@
     python benchmarks/coexistence/cost_study.py RUN_DIR=WALL_SECONDS [RUN_DIR=WALL_SECONDS ...] \
         --out DIR
 
-Each RUN_DIR is a finished sweep directory (`warpvdw run`) and WALL_SECONDS the wall time of
-its whole run (every sample, measurement and file included). For every run and two run
+Each RUN_DIR is a sweep directory (`warpvdw run`) and WALL_SECONDS the wall time of its whole
+run (every sample, measurement and file included); for a run cut short, of its finished
+batches, whose (T, M) points alone are studied. For every run and two run
 lengths, the full run and the same run stopped after half its production (its verdicts
 re-taken with `warpvdw.scenes.coexistence.judge_samples` on the second half of its own
 samples), it writes per temperature and M what `warpvdw analyze` would report for that
@@ -77,7 +78,10 @@ def study_rows(run_dir: Path, wall_s: float) -> list[dict]:
     h = float(cfg["h"])
     eq, steps, every = cfg["equilibration_steps"], cfg["steps"], cfg["sample_every"]
     n_samples = ds.sizes["time"]
-    n_points = ds.sizes["temperature"] * ds.sizes["M"]
+    # a run cut short (batches pending): the wall time given is its finished batches', shared
+    # by their (T, M) points; the pending points are left out
+    done = (ds.status != "pending").any("replica")
+    n_points = int(done.sum())
     rows = []
     for length, stop in (("full", n_samples), ("half", (n_samples - 1) // 2 + 1)):
         prod = (stop - 1) * every
@@ -85,6 +89,8 @@ def study_rows(run_dir: Path, wall_s: float) -> list[dict]:
         table = coexistence_table(rejudged(ds, floor, h, stop))
         for T in table.temperature.values:
             for M in table.M.values:
+                if not bool(done.sel(temperature=T, M=M)):
+                    continue
                 t = table.sel(temperature=T, M=M)
                 row = dict(run=run_dir.name, mass=cfg["mass"], h=cfg["h"], length=length,
                            temperature=float(T), M=float(M), replicas=int(t.n_replicas),

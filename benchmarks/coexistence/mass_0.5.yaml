@@ -1,4 +1,4 @@
-# Resolution study for docs/phase_diagram.md: sweeps/phase_diagram.yaml at twice the
+# Resolution study for docs/phase_diagram.md: benchmarks/coexistence/phase_diagram_k05.yaml at twice the
 # particle mass (m = 0.5: half the particles, half the neighbours, density floor 0.088),
 # 4 replicas. GPU-sized.
 #

@@ -5,8 +5,13 @@
 # the exact binodal, both `ok`, where m = 0.25 cannot represent it (floor 0.044) and
 # h = 4.2 (H = 8.4) in its own box read no_plateau. This run adds replicas (the errors) and
 # M = 1 (at conductivity 0.5, three of eight m = 0.125 replicas at M = 1 froze).
-# GPU-sized (24 replicas of 3230 particles, 10000 steps at dt 0.0618); not yet run on a
-# GPU: the CPU slab at T = 0.7 (2968 particles, its own box) took 4970 s.
+# GPU-sized (24 replicas of 3230 particles, 10000 steps at dt 0.0618). On one NVIDIA H100
+# 80GB (2026-12-17) its M = 0 batch took 194 s (199 s from the start): all 12 liquids ok
+# (-0.17 to -0.22 %), the vapour ok at T = 0.75 (4 of 4, +1.1 %) and 0.7 (2 of 4, +0.5 %;
+# the other two still rising, not_equilibrated), floor_limited at 0.65. The M = 1 batch was
+# still running after 9 more minutes when the device time ran out: not measured
+# (docs/phase_diagram.md, "Conductivity 5 on a GPU"). The CPU slab at T = 0.7 (2968
+# particles, its own box) took 4970 s.
 #
 #   warpvdw run benchmarks/coexistence/vapour_0.7_k5.yaml --out runs/vapour_0.7_k5 --device cuda
 #

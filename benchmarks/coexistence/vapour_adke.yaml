@@ -1,6 +1,6 @@
 # Vapour resolution at low temperature for docs/phase_diagram.md: what resolves the vapour
 # at T = 0.6 and 0.7 (rho_g = 0.0156, 0.0367), here the ADKE adaptive h (h0 = 3, h_i <= 2 h0, floor 0.011).
-# The same slab set-up as sweeps/phase_diagram.yaml (m = 0.25, h = 3: floor 0.044),
+# The same slab set-up as benchmarks/coexistence/phase_diagram_k05.yaml (m = 0.25, h = 3: floor 0.044),
 # sized for T = 0.7. GPU-sized.
 #
 #   warpvdw run benchmarks/coexistence/vapour_adke.yaml --out runs/vapour_adke --device cuda

@@ -1,4 +1,4 @@
-# vapour_long.yaml: sweeps/phase_diagram.yaml where its vapour was still relaxing
+# vapour_long.yaml: benchmarks/coexistence/phase_diagram_k05.yaml where its vapour was still relaxing
 # (T = 0.8-1.15), run 3.7x longer (t = 345 + 690 instead of 40 + 239), 3 replicas.
 # GPU-sized (estimated 8 min on one H200); never run there. Superseded by conduction_5.yaml:
 # on a CPU (docs/phase_diagram.md, 2026-12-17) this file's conductivity, 0.5, biases the

@@ -1,16 +1,22 @@
-# phase_diagram.yaml: the coexistence curve of the 2D van der Waals fluid by
-# direct coexistence in slab geometry, from T = 0.5 to 0.97 T_c. GPU-sized.
+# phase_diagram.yaml: the coexistence curve of the 2D van der Waals fluid by direct
+# coexistence in slab geometry, from T = 0.5 to 1.1 (0.93 T_c), M = 0 and 1. GPU-sized.
 #
 #   warpvdw validate sweeps/phase_diagram.yaml
 #   warpvdw run sweeps/phase_diagram.yaml --out runs/phase_diagram --device cuda
 #   warpvdw analyze runs/phase_diagram --out runs/phase_diagram/report
 #
-# Measured (docs/phase_diagram.md): 388 s wall on one NVIDIA H200 (2026-12-15,
-# warp-lang 1.19.0), 132 replicas of 8266 particles, 7000 steps. The liquid
-# branch is within 0.7 % of the exact binodal at every T; the vapour is
-# resolved only at T = 0.8 and 1.15 (below 0.8 it is floor_limited, at
-# 0.85-1.1 still relaxing after t = 280: not_equilibrated), so the critical
-# point is refused. A longer run (`steps`) is what the vapour needs.
+# Measured (docs/phase_diagram.md, "Conductivity 5 on a GPU"): 382 s wall on one NVIDIA
+# H100 80GB (2026-12-17, warp-lang 1.19.0), 40 replicas of 3629 particles, 20000 steps
+# (the batches 186 s and 184 s). All 40 replicas ok; the liquid within 0.26 % of the exact
+# binodal at every T and M; the vapour resolved at T = 0.85-1.1 (within 2.9 %), not below
+# (floor_limited: at m = 0.25 the vapour needs rho_g >= 0.066); the critical point accepted
+# for M = 1 (T_c 1.1864 +- 0.0015, rho_c 0.6582 +- 0.0019), refused for M = 0 (unstable
+# when T = 1.1 is left out). M = 1 lowers the liquid by 0.02-0.27 % and the vapour by up to 3.5 %,
+# beyond their errors (square-gradient theory leaves the bulk alone; the cause is not measured).
+# The lower vapour needs lighter particles: benchmarks/coexistence/vapour_0.7_k5.yaml
+# (m = 0.125) resolves it at T = 0.7 and 0.75. T = 1.15 needs a box 2.3x larger
+# (benchmarks/coexistence/phase_diagram_k05.yaml ran it at conductivity 0.5).
+#
 # A run that is interrupted resumes from its checkpoints: run the same command
 # again. Several GPUs: start a Dask cluster with one worker per GPU, each
 # offering one unit of the GPU resource, and pass its address:
@@ -29,35 +35,35 @@
 #
 # Units are reduced: a = 2, b = 0.5, k_b = 1: T_c = 32/27 ~ 1.185, rho_c = 2/3.
 
-description: direct-coexistence slabs from T = 0.5 to 1.15, M = 0 and 1
+description: direct-coexistence slabs from T = 0.5 to 1.1, conductivity 5 (RKL2), M = 0 and 1
 
 scene:
   name: slab
   n_particles: auto         # one box for the grid, sized so that both phases hold
-                            # a bulk plateau at T = 1.15 (8266 particles, 162 x 20)
+                            # a bulk plateau at T = 1.1 (3629 particles, 108.5 x 13.6)
   aspect_ratio: 8.0         # long in x; the short side stays >= 2H
   slab_fraction: 0.4
   # Resolution: the vapour counts only above 1.5 x the density floor
-  # m W(0, h) = 5 m / (pi h^2) = 0.044 here, i.e. from T = 0.8 up (rho_g =
-  # 0.072); below, its vapour_status is floor_limited. docs/phase_diagram.md
-  # measures lighter particles, a longer h and ADKE for T = 0.6-0.7.
+  # m W(0, h) = 5 m / (pi h^2) = 0.044 here, i.e. from T = 0.85 up (rho_g =
+  # 0.096); below, its vapour_status is floor_limited.
   mass: 0.25
   h: 3.0
   H: 6.0                    # H = 2h (Nugent and Posch)
   eta: 0.5                  # damps the sound modes of the slab
-  conductivity: 0.5         # evens the temperature; 0.5 keeps the step acoustic-sized
+  conductivity: 5.0         # fast heat transport: at 0.5 the liquid ran 0.45 % and the vapour 5 % low
+  conduction_scheme: sts    # RKL2 super-time-stepping: the step stays acoustic-sized
   pressure_tensor: false    # no surface tension: it would cost more than the steps
   seed: 0
 
-temperatures: [0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15]
+temperatures: [0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1]
 M: [0.0, 1.0]               # M must not move the bulk densities: a check
-replicas: 6
+replicas: 2
 
-equilibration_steps: 1000   # t = 40 at the resolved step
-steps: 6000                 # t = 239; the verdicts and averages use the last half
-sample_every: 150           # 41 samples, 21 in the averaging window
+equilibration_steps: 6000   # t = 272 at the resolved step
+steps: 14000                # t = 634; the verdicts and averages use the last half
+sample_every: 200           # 71 samples, 36 in the averaging window
 integrator: verlet
-dt: auto                    # 0.0399 for this grid (acoustic-limited)
+dt: auto                    # 0.0453 for this grid (acoustic-limited: the liquid of T = 0.5)
 precision: float32
 checkpoint_every: 8         # samples between checkpoints (resume after a kill)
 
