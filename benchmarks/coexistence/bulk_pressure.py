@@ -3,8 +3,9 @@ pair-virial pressure and the spread and correlation of the particles' densities 
 temperatures, for one heat conductivity and gradient coefficient M. Asks whether the
 conductivity bias of the slabs (docs/phase_diagram.md, "The vapour at T = 0.7, and the
 temperature profile") or the shift of the bulk densities with M ("Conductivity 5 on a GPU")
-is a change of the bulk equation of state. m = 0.25, h = 3, H = 6, eta = 0.5, RKL2 conduction, dt 0.09, particles on a jittered
-square lattice; 1500 steps, then 40 samples 50 steps apart.
+is a change of the bulk equation of state. m = 0.25, h = 3, H = 6, eta = 0.5, RKL2
+conduction, dt 0.09, particles on a jittered square lattice; 1500 steps, then 40 samples 50
+steps apart.
 
     python benchmarks/coexistence/bulk_pressure.py --conductivity 0.5 [--temperature 0.9]
         [--M 0] [--phase liquid|vapour] [--box 18] [--device cpu]
@@ -77,8 +78,8 @@ def main(argv=None) -> int:
     p_mean, p_err = blocks.mean(), blocks.std(ddof=1) / np.sqrt(len(blocks))
     p_vdw = fluid.pressure(rho0, T)
     dp_drho = fluid.dp_drho(rho0, T)
-    print(f"{args.phase}, conductivity {args.conductivity}, M {args.M:g}: N {len(pos)}, box {L:.3f}, P {p_mean:.5f} +- "
-          f"{p_err:.5f} (vdW {p_vdw:.5f}): density shift at fixed P "
+    print(f"{args.phase}, conductivity {args.conductivity}, M {args.M:g}: N {len(pos)}, "
+          f"box {L:.3f}, P {p_mean:.5f} +- {p_err:.5f} (vdW {p_vdw:.5f}): density shift at fixed P "
           f"{-(p_mean - p_vdw) / dp_drho / rho0 * 100:+.3f} %; sd(T) {np.mean(sd_T):.4f}, "
           f"sd(rho) {np.mean(sd_rho):.4f}, corr(rho, T) "
           f"{np.mean(cov) / np.mean(sd_T) / np.mean(sd_rho):+.3f} ({time.time() - t0:.0f} s)")

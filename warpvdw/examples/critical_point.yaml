@@ -15,7 +15,7 @@
 # of the exact binodal, and the corrected critical fit accepted at T_c = 1.1891 +- 0.0018
 # (+0.33 %) and rho_c = 0.6604 +- 0.0032 (-0.94 %). With five temperatures the fit's
 # leave-one-out check cannot be made (it says so). A run that is interrupted resumes from
-# its checkpoints: run the same command again. On a GPU (`--device cuda`) it is minutes.
+# its checkpoints: run the same command again. Not timed on a GPU.
 #
 # Units are reduced: a = 2, b = 0.5, k_b = 1: T_c = 32/27 ~ 1.185, rho_c = 2/3.
 
