@@ -137,6 +137,18 @@ def cpu_batch_size(cfg: SweepConfig, n_workers: int) -> int:
     return best[1]
 
 
+def tiling_batch_size(cfg: SweepConfig, device: str, n_workers: int = 1,
+                      free_memory: int | None = None) -> int:
+    """The batch size a new tiling of ``cfg`` uses on ``device`` (a resolved Warp device name):
+    the file's ``batch_size``, else on a CPU with ``n_workers`` > 1 worker processes
+    `cpu_batch_size`, else `default_batch_size` (``free_memory`` as there)."""
+    if cfg.batch_size:
+        return cfg.batch_size
+    if n_workers > 1 and not device.startswith("cuda"):
+        return cpu_batch_size(cfg, n_workers)
+    return default_batch_size(cfg.params, device, free_memory)
+
+
 def _block_shape(nT: int, nM: int, nR: int, size: int) -> tuple[int, int, int]:
     """Block (bT, bM, bR) with bT bM bR <= size, chunks balanced along each axis. With more
     replicas than ``size``, blocks of replicas at one (T, M); else, of the replica chunkings,
@@ -236,12 +248,9 @@ def describe_sweep(cfg: SweepConfig, device: str | None = None, batch_size: int 
     if size is None:
         try:
             dev = resolve_device(device or cfg.device)
-            if n_workers > 1 and not dev.startswith("cuda"):
-                size = cpu_batch_size(cfg, n_workers)
-                where = f", default for {dev} with {n_workers} worker processes"
-            else:
-                size = default_batch_size(cfg.params, dev)
-                where = f", default for {dev}"
+            size = tiling_batch_size(cfg, dev, n_workers)
+            split = n_workers > 1 and not dev.startswith("cuda")
+            where = f", default for {dev}" + (f" with {n_workers} worker processes" if split else "")
         except Exception:
             return f"{head}; batches sized at run time on {device or cfg.device}"
     n = len(plan_batches(cfg, size))
@@ -255,9 +264,7 @@ def plan_report(cfg: SweepConfig, device: str, n_workers: int = 1,
     resolved Warp device name) with ``n_workers`` CPU worker processes. ``cfg``: its dt
     resolved (`resolve_time_step`)."""
     if batch_size is None:
-        batch_size = cfg.batch_size or (cpu_batch_size(cfg, n_workers)
-                                        if n_workers > 1 and not device.startswith("cuda")
-                                        else default_batch_size(cfg.params, device))
+        batch_size = tiling_batch_size(cfg, device, n_workers)
     specs = plan_batches(cfg, batch_size)
     p = cfg.params
     dev_bytes, host_bytes = replica_bytes(p)

@@ -61,12 +61,12 @@ from warpvdw.sweep.index import INDEX, PointIndex
 from warpvdw.sweep.plan import (
     CPU_BATCH_REPLICAS,
     batch_id,
-    cpu_batch_size,
     default_batch_size,
     describe_sweep,
     plan_batches,
     plan_report,
     resolve_time_step,
+    tiling_batch_size,
 )
 from warpvdw.sweep.resources import (
     memory_problems,
@@ -523,12 +523,7 @@ def _tiling(out: Path, cfg: SweepConfig, manifest, probe: dict, notes: list, n_w
             notes.append(f"batch_size {cfg.batch_size} ignored: this directory keeps the tiling "
                          f"of its first run (batch_size {manifest.get('batch_size')})")
         return manifest, specs
-    if cfg.batch_size:
-        size = cfg.batch_size
-    elif n_workers > 1 and not probe["device"].startswith("cuda"):
-        size = cpu_batch_size(cfg, n_workers)
-    else:
-        size = default_batch_size(cfg.params, probe["device"], probe.get("free_memory") or None)
+    size = tiling_batch_size(cfg, probe["device"], n_workers, probe.get("free_memory") or None)
     recovered = _recover_tiling(out, cfg, size)   # a manifest lost, batches kept
     if recovered is not None and recovered != size:
         notes.append(f"{MANIFEST} was missing: rebuilt from {SWEEP_COPY} and the finished batch "
