@@ -282,9 +282,15 @@ def test_benchmark_sweeps_validate(path):
         assert bulk_geometry_problems(cfg.scene, cfg.params, cfg.temperatures, cfg.Ms) == []
 
 
-def test_validate_counts_the_batches_run_cuts_on_a_cpu():
+def test_validate_counts_the_batches_run_cuts_on_a_cpu(monkeypatch, capsys):
     """`warpvdw validate` tells the tiling `warpvdw run` uses by default, one worker a core:
     ten points on two workers are two batches of five, on one worker one batch."""
+    import warpvdw.engine.device
+    from warpvdw.cli import main
+
+    monkeypatch.setattr(warpvdw.engine.device, "usable_cores", lambda: 2)
+    assert main(["validate", str(REPO / "sweeps" / "critical_point.yaml")]) == 0
+    assert "in 2 batches (<= 5 replicas a batch" in capsys.readouterr().out
     cfg = load_sweep(REPO / "sweeps" / "critical_point.yaml")
     assert cfg.batch_size is None and cfg.n_points == 10
     two = describe_sweep(cfg, device="cpu", n_workers=2)
