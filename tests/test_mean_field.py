@@ -1,0 +1,93 @@
+"""benchmarks/coexistence/mean_field.py: the continuum limit of the discrete equations for a
+flat slab. Its acceleration must be the NumPy reference's on a fine lattice whose particle
+masses carry the same density profile, and at M = 0 its slab must sit on the exact binodal
+(the equations derive from a free energy whose bulk is the van der Waals one)."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reference_numpy import reference_rates
+
+from warpvdw.eos import VanDerWaals
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def mean_field():
+    spec = importlib.util.spec_from_file_location(
+        "mean_field", REPO / "benchmarks" / "coexistence" / "mean_field.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_projected_kernels_keep_the_2d_moments(mean_field):
+    """int W1 ds = int W d^2r = 1 and int s K(s) ds = int x^2 F d^2r = 1 (K = s F1)."""
+    s = np.linspace(-3.0, 3.0, 6001)
+    W1, F1 = mean_field.projected_kernels(s, 3.0)
+    ds = s[1] - s[0]
+    assert np.sum(W1) * ds == pytest.approx(1.0, rel=1e-6)
+    assert np.sum(s * s * F1) * ds == pytest.approx(1.0, rel=1e-6)
+    assert W1[s.size // 2] > 0 and W1[0] == W1[-1] == 0.0
+
+
+@pytest.mark.parametrize("M", [0.0, 2.0])
+def test_acceleration_is_the_reference_on_a_lattice(mean_field, M):
+    """Particles on a square lattice (spacing 0.2, box 12 x 4.4, h = 1, H = 2, periodic) with
+    masses n(x) dx dy, n = 1 + 0.3 cos(2 pi x / 12) + 0.1 sin(4 pi x / 12), at rest with
+    u = T - a rhobar (uniform T = 0.9): the reference's rho, rhobar, grad rhobar, lap rhobar and
+    dv_x/dt at each particle against the 1D fields at its x (the lattice sum over rows against
+    the y integral of the projected kernels: agreement to ~1e-3 of each field's scale)."""
+    spacing, Lx, Ly, h, H, T = 0.2, 12.0, 4.4, 1.0, 2.0, 0.9
+    xs = (np.arange(round(Lx / spacing)) + 0.5) * spacing
+    ys = (np.arange(round(Ly / spacing)) + 0.5) * spacing
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    x = np.stack([X.ravel(), Y.ravel()], -1)
+
+    def profile(x1):
+        return 1.0 + 0.3 * np.cos(2 * np.pi * x1 / Lx) + 0.1 * np.sin(4 * np.pi * x1 / Lx)
+
+    m = profile(x[:, 0]) * spacing * spacing
+    box = np.array([Lx, Ly])
+    kw = dict(h=h, H=H, M=M)
+    first = reference_rates(x, np.zeros_like(x), np.zeros(len(x)), m, box, **kw)
+    ref = reference_rates(x, np.zeros_like(x), T - 2.0 * first["rhobar"], m, box, **kw)
+    assert np.allclose(ref["T"], T)
+
+    slab = mean_field.Slab(Lx, spacing, h, H)
+    n = profile(slab.x)
+    f = mean_field.fields(slab, n, M)
+    column = np.repeat(np.arange(xs.size), ys.size)       # the grid cell of each particle
+    assert np.allclose(ref["rho"], f["rho"][column], rtol=2e-3)
+    assert np.allclose(ref["rhobar"], f["rhobar"][column], rtol=2e-3)
+    acc = mean_field.acceleration(slab, n, T, M)
+    scale = np.abs(acc).max()
+    assert scale > 0.05                                   # the profile is far from steady
+    assert np.abs(ref["dvdt"][:, 0] - acc[column]).max() < 5e-3 * scale
+    assert np.abs(ref["dvdt"][:, 1]).max() < 1e-6 * scale
+    if M:
+        g, L = f["g"], f["L"]
+        assert np.abs(ref["grad_rhobar"][:, 0] - g[column]).max() < 5e-3 * np.abs(g).max()
+        assert np.abs(ref["lap_rhobar"] - L[column]).max() < 5e-3 * np.abs(L).max()
+
+
+def test_slab_at_M_0_sits_on_the_exact_binodal(mean_field):
+    """At M = 0 the continuum equations have a free energy with the van der Waals bulk, so
+    their flat slab's bulk densities are the exact coexistence densities (to the grid's and
+    the finite box's error, here < 2e-4)."""
+    T = 0.9
+    exact = VanDerWaals().coexistence(T)
+    slab = mean_field.Slab(120.0, 0.2, 3.0, 6.0)
+    d = np.abs(slab.x - 60.0) - 24.0
+    start = exact.rho_gas + (exact.rho_liquid - exact.rho_gas) * (1 - np.tanh(d / 3.0)) / 2
+    n, residual, converged = mean_field.solve(slab, start, T, 0.0, 1.0, 200)
+    assert converged and residual < 1e-8
+    liquid, vapour = mean_field.bulk_densities(slab, mean_field.fields(slab, n, 0.0)["rho"])
+    assert liquid == pytest.approx(exact.rho_liquid, rel=1e-4)
+    assert vapour == pytest.approx(exact.rho_gas, rel=2e-4)
+    # the start was not already the answer: its own bulk is off by more
+    assert abs(start.mean() - n.mean()) < 1e-12
+    assert np.abs(n - start).max() > 0.01
