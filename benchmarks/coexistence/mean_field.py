@@ -27,8 +27,10 @@ interface, unstable at a finite wavelength; hence the direct solve.)
 
 Prints per (T, M) the bulk densities (the means of rho over the central 20 % of each phase)
 against the exact binodal, and against M = 0 when the first M is 0. On this project's CPU
-(2026-12-17): 2-10 s a point at the defaults. Below T ~ 0.7 the vapour (< 0.03) is too thin
-for the solver to converge from its start; --max-evaluations bounds the try.
+(2026-12-17): 2-6 s a point with --length 120, ~20 s with 200. Below T ~ 0.7 the vapour
+(< 0.03) is too thin for the solver to converge from its start, and with h well below the
+interface's width (h = 0.375 at M = 1) it wanders off; a point that did not converge says so
+(--max-evaluations bounds the try).
 """
 
 import argparse
