@@ -20,8 +20,13 @@ fraction 0.4), and Levenberg-Marquardt (scipy) zeroes the sine coefficients of a
 the equations derive from a free energy whose bulk is the van der Waals one, so the exact
 binodal must come out there: that is the solver's test. What the M rows then give is the M
 shift of the equations' own coexistence, without particle noise, the self-contribution
-m W(0, h) or the density floor. (Overdamped transport to the same state is slow and, near the
-interface, unstable at a finite wavelength; hence the direct solve.)
+m W(0, h) or the density floor. (Overdamped transport to the same state, tried first, was slow
+and did not settle in 10^6 steps; hence the direct solve.)
+
+`--capillary variational` replaces the tensor C by the force of an energy, a_x = -d mu_cap/dx
+with mu_cap = dE_cap/dn and E_cap = int n M g^2 / (2 rhobar) dx (the continuum of
+sum_i m_i M |g_i|^2 / (2 rhobar_i)): a candidate for the engine, not in it. E_cap vanishes in
+a uniform bulk, so this force cannot move the coexisting densities; the paper's C does.
 
     python benchmarks/coexistence/mean_field.py --temperatures 0.9 1.0 --M 0 1 [--length 160]
 
@@ -77,8 +82,13 @@ class Slab:
             W1, F1 = projected_kernels(s, width)
             self.spectra[name] = tuple(np.fft.rfft(f * self.dx) for f in (W1, F1, s * F1))
 
+        self.wavenumber = 2 * np.pi * np.fft.rfftfreq(self.N, self.dx)
+
     def conv(self, spectrum: np.ndarray, f: np.ndarray) -> np.ndarray:
         return np.fft.irfft(spectrum * np.fft.rfft(f), self.N)
+
+    def derivative(self, f: np.ndarray) -> np.ndarray:
+        return np.fft.irfft(1j * self.wavenumber * np.fft.rfft(f), self.N)
 
 
 def fields(slab: Slab, n: np.ndarray, M: float) -> dict[str, np.ndarray]:
@@ -94,24 +104,49 @@ def fields(slab: Slab, n: np.ndarray, M: float) -> dict[str, np.ndarray]:
     return out
 
 
-def acceleration(slab: Slab, n: np.ndarray, T: float, M: float,
+def capillary_energy(slab: Slab, n: np.ndarray, M: float) -> float:
+    """E_cap = int n M g^2 / (2 rhobar) dx, the continuum of sum_i m_i M |g_i|^2 / (2 rhobar_i)
+    (energy per unit length of the slab in y)."""
+    f = fields(slab, n, M)
+    return float(np.sum(n * M * f["g"] ** 2 / (2 * f["rhobar"])) * slab.dx)
+
+
+def capillary_potential(slab: Slab, n: np.ndarray, M: float) -> np.ndarray:
+    """mu_cap = dE_cap / dn(x) (N,), by the adjoints of the convolutions (W, F1 even, K odd:
+    int f (K * h) = -int h (K * f)); with q rhobar = n, g = rhobar (K * q) - K * n."""
+    WH, _, KH = slab.spectra["H"]
+    f = fields(slab, n, M)
+    rhobar, g = f["rhobar"], f["g"]
+    q = n / rhobar
+    A = M * n * g / rhobar                                  # dE / dg
+    B = slab.conv(KH, A * rhobar)
+    via_rhobar = A * slab.conv(KH, q) + n * B / rhobar ** 2 - M * n * g ** 2 / (2 * rhobar ** 2)
+    direct = M * g ** 2 / (2 * rhobar) - B / rhobar + slab.conv(KH, A)
+    return direct + slab.conv(WH, via_rhobar)
+
+
+def acceleration(slab: Slab, n: np.ndarray, T: float, M: float, capillary: str = "paper",
                  fluid: VanDerWaals = VanDerWaals()) -> np.ndarray:
-    """a_x (N,) of the mass density n (N,) at rest and uniform temperature T."""
+    """a_x (N,) of the mass density n (N,) at rest and uniform temperature T. capillary:
+    "paper", the tensor C of docs/equations.md carried by the H kernel; "variational", the
+    force -d mu_cap / dx of the energy E_cap instead (not in the engine: a candidate)."""
     f = fields(slab, n, M)
     rho, rhobar = f["rho"], f["rhobar"]
     P_H = fluid.cohesive_pressure(rhobar)
-    if M:
+    if M and capillary == "paper":
         P_H = P_H - M * rhobar * f["L"] + M * f["g"] ** 2 / 2
     acc = np.zeros_like(n)
     for K, d, P in ((slab.spectra["h"][2], rho, fluid.repulsive_pressure(rho, T)),
                     (slab.spectra["H"][2], rhobar, P_H)):
         phi = P / d ** 2
         acc += phi * slab.conv(K, n) + slab.conv(K, n * phi)
+    if M and capillary == "variational":
+        acc -= slab.derivative(capillary_potential(slab, n, M))
     return acc
 
 
 def solve(slab: Slab, n_start: np.ndarray, T: float, M: float, wavelength: float,
-          max_evaluations: int) -> tuple[np.ndarray, float, bool]:
+          max_evaluations: int, capillary: str = "paper") -> tuple[np.ndarray, float, bool]:
     """The steady n (N,) nearest n_start among profiles even about 0 with wavelengths >=
     wavelength and n_start's mean; also max|a_x| and whether the solver converged."""
     modes = np.arange(1, int(slab.length / wavelength) + 1)
@@ -123,13 +158,13 @@ def solve(slab: Slab, n_start: np.ndarray, T: float, M: float, wavelength: float
         return mean + cos @ c
 
     def residual(c):
-        return 2 * (sin * acceleration(slab, profile(c), T, M)[:, None]).mean(0)
+        return 2 * (sin * acceleration(slab, profile(c), T, M, capillary)[:, None]).mean(0)
 
     start = 2 * (cos * (n_start - mean)[:, None]).mean(0)
     fit = least_squares(residual, start, method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14,
                         max_nfev=max_evaluations)
     n = profile(fit.x)
-    return n, float(np.abs(acceleration(slab, n, T, M)).max()), bool(fit.success)
+    return n, float(np.abs(acceleration(slab, n, T, M, capillary)).max()), bool(fit.success)
 
 
 def bulk_densities(slab: Slab, rho: np.ndarray) -> tuple[float, float]:
@@ -152,6 +187,8 @@ def main(argv=None) -> int:
     ap.add_argument("--wavelength", type=float, default=0.5,
                     help="the shortest wavelength of the density profile")
     ap.add_argument("--max-evaluations", type=int, default=200)
+    ap.add_argument("--capillary", choices=("paper", "variational"), default="paper",
+                    help="the capillary force: the paper's tensor C, or -d/dx dE_cap/dn")
     args = ap.parse_args(argv)
     fluid = VanDerWaals()
     for T in args.temperatures:
@@ -169,7 +206,7 @@ def main(argv=None) -> int:
         ap.error(f"--length: got {args.length:g}; allowed: >= 10 H = {10 * args.H:g}")
     slab = Slab(args.length, args.dx, args.h, args.H)
     print(f"h = {args.h}, H = {args.H}, box {args.length} (dx {slab.dx:.4g}, wavelengths >= "
-          f"{args.wavelength})")
+          f"{args.wavelength}), capillary: {args.capillary}")
     for T in args.temperatures:
         exact = fluid.coexistence(T)
         d = np.abs(slab.x - args.length / 2) - SLAB_FRACTION * args.length / 2
@@ -177,7 +214,8 @@ def main(argv=None) -> int:
         reference = None
         for M in args.M:
             t0 = time.time()
-            n, residual, converged = solve(slab, n, T, M, args.wavelength, args.max_evaluations)
+            n, residual, converged = solve(slab, n, T, M, args.wavelength, args.max_evaluations,
+                                           args.capillary)
             liquid, vapour = bulk_densities(slab, fields(slab, n, 0.0)["rho"])
             line = (f"T {T:g}, M {M:g}: liquid {liquid:.5f} ({(liquid / exact.rho_liquid - 1) * 100:+.3f} "
                     f"% of exact {exact.rho_liquid:.5f}), vapour {vapour:.5f} "
