@@ -1,9 +1,24 @@
 """Shared helpers for the test suite (Warp's CPU device, small systems)."""
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import warpvdw  # sets Warp quiet; assert_index_matches uses warpvdw.open_sweep
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def load_script(relative_path: str):
+    """The module of a script outside the package (benchmarks/...), loaded from its path under
+    the repository root, e.g. ``load_script("benchmarks/whole_run.py")``."""
+    path = REPO / relative_path
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 #: The smallest useful sweep file (2 T x 2 M x 3 replicas of 64 particles, 30 steps, 4 batches);
 #: test_config and test_sweep derive their variants from it with ``str.replace``.

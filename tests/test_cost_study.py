@@ -1,12 +1,12 @@
 """benchmarks/coexistence/cost_study.py: its rows are what `warpvdw analyze` reports for
 the full run, and a run stopped at half its production is re-judged, not re-averaged."""
 
-import importlib.util
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_script
 
 from warpvdw.analysis.tables import coexistence_table
 from warpvdw.sweep import open_sweep, run_sweep
@@ -33,11 +33,7 @@ device: cpu
 
 @pytest.fixture(scope="module")
 def cost_study():
-    spec = importlib.util.spec_from_file_location(
-        "cost_study", REPO / "benchmarks" / "coexistence" / "cost_study.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("benchmarks/coexistence/cost_study.py")
 
 
 @pytest.fixture(scope="module")

@@ -3,25 +3,16 @@ flat slab. Its acceleration must be the NumPy reference's on a fine lattice whos
 masses carry the same density profile, and at M = 0 its slab must sit on the exact binodal
 (the equations derive from a free energy whose bulk is the van der Waals one)."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import load_script
 from reference_numpy import reference_rates
 
 from warpvdw.eos import VanDerWaals
 
-REPO = Path(__file__).resolve().parents[1]
-
-
 @pytest.fixture(scope="module")
 def mean_field():
-    spec = importlib.util.spec_from_file_location(
-        "mean_field", REPO / "benchmarks" / "coexistence" / "mean_field.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("benchmarks/coexistence/mean_field.py")
 
 
 def test_projected_kernels_keep_the_2d_moments(mean_field):

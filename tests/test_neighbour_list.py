@@ -5,6 +5,7 @@ overflow its capacity, and its capacity covers a fluid at close packing."""
 
 import numpy as np
 import pytest
+from conftest import load_script
 from test_rates_vs_reference import CASES, configuration
 
 from warpvdw import Batch, Effects, Physics
@@ -155,13 +156,7 @@ def test_planner_memory_estimate_covers_the_arrays_a_batch_holds(mass, h, H):
     """`device_bytes_per_particle` (what the sweep planner sizes GPU batches by) is at least
     what a batch allocates, the neighbour list included, for every bench effect set
     (benchmarks/memory.py counts the arrays and the hash grid's buffers)."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "memory.py"
-    spec = importlib.util.spec_from_file_location("memory_benchmark", path)
-    memory = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(memory)
+    memory = load_script("benchmarks/memory.py")
     from warpvdw.sweep.resources import device_bytes_per_particle
 
     R, N = 2, 512

@@ -4,6 +4,7 @@ exactly the minimum-image pairs of a brute-force search."""
 import numpy as np
 import pytest
 import warp as wp
+from conftest import load_script
 
 from warpvdw.engine.neighbours import NeighbourGrid, find_pairs, search_functions
 
@@ -139,13 +140,7 @@ def test_cell_width_benchmark_variants_give_the_grid_sums(capsys):
     4 of H/2, 6 of H/3), so every cell is visited once, across the periodic wrap; in one of
     41 a side (8, 16, 24 cells) the stencil's centre and width matter; the replicas sit at
     different offsets, so a search in another replica's cells changes the sums."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "gpu" / "cell_width.py"
-    spec = importlib.util.spec_from_file_location("cell_width_benchmark", path)
-    cell_width = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cell_width)
+    cell_width = load_script("benchmarks/gpu/cell_width.py")
     for shape in ("2x64", "2x1024"):
         assert cell_width.main(["--shape", shape, "--repeats", "1", "--mean-density", "0.6"]) == 0
         out = capsys.readouterr().out

@@ -26,7 +26,7 @@ from warpvdw import sweep as sw
 from warpvdw.cli import main
 from warpvdw.problems import ConfigError
 from warpvdw.sweep.config import parse_sweep
-from conftest import fail_batch_at, faulty_workers, TINY_SWEEP, assert_index_matches
+from conftest import fail_batch_at, faulty_workers, TINY_SWEEP, assert_index_matches, load_script
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -536,11 +536,7 @@ def test_whole_run_reads_each_batch_phases(reference, capsys):
     """benchmarks/whole_run.py: per batch the particles and steps of the sweep file, the
     stepping as the sum of the equilibration and production seconds, within the batch's
     wall time (whole seconds)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("whole_run", REPO / "benchmarks" / "whole_run.py")
-    whole_run = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(whole_run)
+    whole_run = load_script("benchmarks/whole_run.py")
     _, out, summary = reference
     files = sorted((out / "batches").glob("*.nc"))
     rows = [whole_run.batch_row(f) for f in files]
