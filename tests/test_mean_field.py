@@ -10,6 +10,7 @@ from reference_numpy import reference_rates
 
 from warpvdw.eos import VanDerWaals
 
+
 @pytest.fixture(scope="module")
 def mean_field():
     return load_script("benchmarks/coexistence/mean_field.py")
@@ -31,7 +32,8 @@ def test_acceleration_is_the_reference_on_a_lattice(mean_field, M):
     masses n(x) dx dy, n = 1 + 0.3 cos(2 pi x / 12) + 0.1 sin(4 pi x / 12), at rest with
     u = T - a rhobar (uniform T = 0.9): the reference's rho, rhobar, grad rhobar, lap rhobar and
     dv_x/dt at each particle against the 1D fields at its x (the lattice sum over rows against
-    the y integral of the projected kernels: agreement to ~1e-3 of each field's scale)."""
+    the y integral of the projected kernels: rho and rhobar to 0.2 %, the rest to 0.5 % of
+    each field's largest value)."""
     spacing, Lx, Ly, h, H, T = 0.2, 12.0, 4.4, 1.0, 2.0, 0.9
     xs = (np.arange(round(Lx / spacing)) + 0.5) * spacing
     ys = (np.arange(round(Ly / spacing)) + 0.5) * spacing

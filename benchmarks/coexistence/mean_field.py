@@ -81,7 +81,6 @@ class Slab:
         for name, width in (("h", h), ("H", H)):
             W1, F1 = projected_kernels(s, width)
             self.spectra[name] = tuple(np.fft.rfft(f * self.dx) for f in (W1, F1, s * F1))
-
         self.wavenumber = 2 * np.pi * np.fft.rfftfreq(self.N, self.dx)
 
     def conv(self, spectrum: np.ndarray, f: np.ndarray) -> np.ndarray:
