@@ -196,6 +196,8 @@ def main(argv=None) -> int:
                      f"{fluid.critical_temperature:.4f}")
     if any(not M >= 0 for M in args.M):
         ap.error(f"--M: got {args.M}; allowed: each M >= 0")
+    if not 0 < args.h <= args.H:
+        ap.error(f"--h, --H: got {args.h:g}, {args.H:g}; allowed: 0 < h <= H")
     if not 0 < args.dx <= args.h / 10:
         ap.error(f"--dx: got {args.dx:g}; allowed: 0 < dx <= h / 10 = {args.h / 10:g}")
     if not 2 * args.dx <= args.wavelength <= args.h:
