@@ -12,8 +12,9 @@
 # (floor_limited: at m = 0.25 the vapour needs rho_g >= 0.066); the critical point accepted
 # for M = 1 (T_c 1.1864 +- 0.0015, rho_c 0.6582 +- 0.0019), refused for M = 0 (unstable
 # when T = 1.1 is left out). M = 1 lowers the liquid by 0.02-0.27 % (all T) and the vapour by
-# up to 3.5 % (T = 0.85-1.0), beyond their errors at half the points; square-gradient theory
-# leaves the bulk alone, and a uniform box (lattice-started) shows no shift; cause open.
+# up to 3.5 % (T = 0.85-1.0), beyond their errors at half the points: the vapour's shift is
+# the discrete capillary term's own (benchmarks/coexistence/mean_field.py gives it in the
+# continuum limit), so read coexistence densities at M = 0 (docs/phase_diagram.md).
 # The lower vapour needs lighter particles: benchmarks/coexistence/vapour_0.7_k5.yaml
 # (m = 0.125) resolves it at T = 0.7 and 0.75. T = 1.15 needs a box 2.3x larger
 # (benchmarks/coexistence/phase_diagram_k05.yaml ran it at conductivity 0.5).
