@@ -161,7 +161,7 @@ def reference_rates(x, v, u, m, box, *, a=2.0, b=0.5, kb=1.0, h=2.5, H=5.0, M=0.
                     cohesion=True, capillary=None, viscosity=None, artificial_viscosity=None,
                     conduction=None, anti_clumping=None,
                     adaptive_h=False, adke_k=1.0, adke_eps=0.5, h_min_factor=0.5, h_max_factor=2.0,
-                    gradients=None):
+                    gradients=None, capillary_form="tensor"):
     """All rates of equations.md for one replica.
 
     x, v: (N, d) float64; u, m: (N,); box: (d,). Effects left as None are on when their
@@ -170,12 +170,16 @@ def reference_rates(x, v, u, m, box, *, a=2.0, b=0.5, kb=1.0, h=2.5, H=5.0, M=0.
     cohesion=False means no H kernel at all: rhobar := rho, no p_att, T = u/kb, and the capillary
     term is not allowed (ValueError). ``gradients=True`` forces pass 2 even when neither capillary
     nor viscosity is on (for comparing G, g, L alone); None means "as equations.md" (only when
-    capillary or viscosity is on).
+    capillary or viscosity is on). ``capillary_form="energy"``: the capillary term is the force
+    of E_cap = sum_i m_i M |g_i|^2 / (2 rhobar_i) instead of the tensor C (equations.md,
+    "Energy-derived capillary force"); `capillary_energy` gives E_cap itself.
 
     Returns dict with float64 arrays: rho (N,), rhobar (N,), T (N,), p_rep (N,), p_att (N,),
     sound_speed (N,), h (N,), H (N,), velocity_gradient (N,d,d) (zeros if not computed),
     grad_rhobar (N,d), lap_rhobar (N,) (zeros if not computed), P_h (N,d,d), P_H (N,d,d),
-    dvdt (N,d), dudt (N,), core_energy (float, Phi).
+    dvdt (N,d), dudt (N,), core_energy (float, Phi), capillary_energy (float, E_cap; 0 with
+    the tensor form), capillary_potential (N,) (phi_i = dE_cap/drhobar_i; zeros unless the
+    energy form).
     """
     x = np.asarray(x, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
@@ -194,6 +198,10 @@ def reference_rates(x, v, u, m, box, *, a=2.0, b=0.5, kb=1.0, h=2.5, H=5.0, M=0.
     core_on = _on(anti_clumping, core_strength != 0.0)
     if capillary_on and not cohesion:
         raise ValueError("the capillary term needs the cohesive H kernel (cohesion=True)")
+    if capillary_form not in ("tensor", "energy"):
+        raise ValueError(f"capillary_form must be 'tensor' or 'energy', got {capillary_form!r}")
+    energy_form = capillary_on and capillary_form == "energy"
+    tensor_capillary = capillary_on and not energy_form
     pass2_on = (capillary_on or viscosity_on) if gradients is None else bool(gradients)
 
     # --- geometry: r_ij (minimum image), r, v_ij ------------------------------------------
@@ -260,7 +268,7 @@ def reference_rates(x, v, u, m, box, *, a=2.0, b=0.5, kb=1.0, h=2.5, H=5.0, M=0.
     P_H = np.zeros((n, d, d))
     if cohesion:
         P_H = p_att[:, None, None] * eye
-        if capillary_on:
+        if tensor_capillary:
             gg = np.sum(g * g, axis=1)
             C = (-M * (rhobar * L + 0.5 * gg))[:, None, None] * eye + M * np.einsum("ia,ib->iab", g, g)
             P_H = P_H + C
@@ -299,6 +307,11 @@ def reference_rates(x, v, u, m, box, *, a=2.0, b=0.5, kb=1.0, h=2.5, H=5.0, M=0.
         dudt = dudt - np.sum(m[None, :] / (rho[:, None] * rho[None, :])
                              * 2.0 * conductivity * dT * Fh, axis=1)
 
+    cap_energy, phi = 0.0, np.zeros(n)
+    if energy_form:
+        cap_energy, phi, cap_acc = capillary_energy_force(rhobar, g, m, gWH, rij, r, H_ij, M, d)
+        dvdt = dvdt + cap_acc
+
     core_energy = 0.0
     if core_on:
         sigma2 = core_radius**2
@@ -327,7 +340,41 @@ def reference_rates(x, v, u, m, box, *, a=2.0, b=0.5, kb=1.0, h=2.5, H=5.0, M=0.
         "dvdt": dvdt,
         "dudt": dudt,
         "core_energy": core_energy,
+        "capillary_energy": cap_energy,
+        "capillary_potential": phi,
     }
+
+
+def lucy_hessian(rij, r, hpair, d):
+    """Hessian of W(|r_ij|, h_ij) with respect to r_ij, (N, N, d, d): -F 1 - (dF/dr / r) r r^T,
+    with dF/dr = -24 C_d (1 - q) / h^(d+3); the r r^T / r part is 0 at r = 0."""
+    q = r / hpair
+    dFdr = np.where(q < 1.0, -24.0 * _kernel_constant(d) * (1.0 - q) / hpair ** (d + 3), 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        radial = np.where(r > 0, -dFdr / r, 0.0)
+    return (-lucy_F(r, hpair, d)[:, :, None, None] * np.eye(d)
+            + radial[:, :, None, None] * rij[:, :, :, None] * rij[:, :, None, :])
+
+
+def capillary_energy_force(rhobar, g, m, gWH, rij, r, H_ij, M, d):
+    """E_cap = sum_i m_i M |g_i|^2 / (2 rhobar_i) and minus its gradient over m (equations.md,
+    "Energy-derived capillary force"), by the chain rule written out over all pairs.
+
+    Returns (E_cap, phi (N,) = dE_cap/drhobar at fixed positions, dv/dt (N, d))."""
+    e = 0.5 * m * M * np.sum(g * g, axis=1) / rhobar
+    A = (m * M / rhobar)[:, None] * g                              # dE/dg_i
+    # dg_i/drhobar_k: -sum_j (m_j/rhobar_j) gradW_ij for k = i, m_k rhobar_i/rhobar_k^2 gradW_ik
+    dg_self = -np.einsum("j,ijb->ib", m / rhobar, gWH)
+    cross = (m[None, :] * rhobar[:, None] / rhobar[None, :] ** 2)[:, :, None] * gWH   # [i, k]
+    phi = -e / rhobar + np.sum(A * dg_self, axis=1) + np.einsum("ib,ikb->k", A, cross)
+    # drhobar_j/dx_k: sum_l m_l gradW_kl for j = k, m_k gradW_kj otherwise
+    f_rho = np.einsum("k,j,kjb->kb", phi, m, gWH) + np.einsum("j,k,kjb->kb", phi, m, gWH)
+    # g_i = sum_j c_ij gradW(r_ij), c_ij = m_j (1 - rhobar_i/rhobar_j), at fixed rhobar
+    c = m[None, :] * (1.0 - rhobar[:, None] / rhobar[None, :])
+    hess = lucy_hessian(rij, r, H_ij, d)
+    f_g = (np.einsum("kj,kjab,kb->ka", c, hess, A)
+           - np.einsum("jk,kjab,jb->ka", c, hess, A))
+    return float(np.sum(e)), phi, -(f_rho + f_g) / m[:, None]
 
 
 # ----------------------------------------------------------------------------------------------

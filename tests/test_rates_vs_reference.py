@@ -24,6 +24,15 @@ CASES = {
     "all": (dict(COEFFICIENTS), dict(capillary=True, viscosity=True, artificial_viscosity=True,
                                      conduction=True, anti_clumping=True),
             ("grad_rhobar", "lap_rhobar", "velocity_gradient")),
+    # the force of the capillary energy in place of the tensor (capillary_form: energy)
+    "capillary_energy": (dict(), dict(capillary_energy=True),
+                         ("grad_rhobar", "capillary_potential")),
+    "all_energy": (dict(COEFFICIENTS), dict(capillary_energy=True, viscosity=True,
+                                            artificial_viscosity=True, conduction=True,
+                                            anti_clumping=True),
+                   ("grad_rhobar", "capillary_potential", "velocity_gradient")),
+    "energy_adaptive": (dict(adaptive_h=True), dict(capillary_energy=True, adaptive_h=True),
+                        ("grad_rhobar", "capillary_potential")),
     "all_adaptive": (dict(COEFFICIENTS, adaptive_h=True),
                      dict(capillary=True, viscosity=True, artificial_viscosity=True,
                           conduction=True, anti_clumping=True, adaptive_h=True),
@@ -83,10 +92,12 @@ def run_case(dim, case, precision, mode=None, neighbour_list=True):
     got = batch.evaluate_rates()
     # float32: the sums over ~50 neighbours cancel to a few 1e-5 of the largest term
     tol = 1e-10 if precision == "float64" else 1e-4
+    capillary = effects.capillary or effects.capillary_energy
     for r in range(2):
         want = reference_rates(
-            x[r], v[r], u[r], m[r], box, h=h, H=H, M=M[r] if effects.capillary else 0.0,
-            cohesion=effects.cohesion, capillary=effects.capillary, viscosity=effects.viscosity,
+            x[r], v[r], u[r], m[r], box, h=h, H=H, M=M[r] if capillary else 0.0,
+            capillary_form="energy" if effects.capillary_energy else "tensor",
+            cohesion=effects.cohesion, capillary=capillary, viscosity=effects.viscosity,
             artificial_viscosity=effects.artificial_viscosity, conduction=effects.conduction,
             anti_clumping=effects.anti_clumping, adaptive_h=effects.adaptive_h,
             **{k: getattr(physics, k) for k in ("eta", "eta_v", "conductivity", "alpha", "beta",
@@ -99,6 +110,9 @@ def run_case(dim, case, precision, mode=None, neighbour_list=True):
             compare(got[mine][r], want[theirs], f"{case} {dim}D replica {r} {mine}", tol)
         if effects.anti_clumping:
             compare(got["core_energy"][r], want["core_energy"], f"{case} core_energy", tol)
+        if effects.capillary_energy:
+            compare(got["capillary_energy"][r], want["capillary_energy"],
+                    f"{case} capillary_energy", tol)
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -106,13 +120,14 @@ def test_rates_match_reference_2d_float64(case):
     run_case(2, case, "float64")
 
 
-@pytest.mark.parametrize("case", ["cohesion", "all", "all_adaptive", "isotropic_adaptive"])
+@pytest.mark.parametrize("case", ["cohesion", "all", "all_adaptive", "isotropic_adaptive",
+                                  "all_energy"])
 def test_rates_match_reference_2d_float32(case):
     run_case(2, case, "float32")
 
 
 @pytest.mark.parametrize("case", ["repulsive", "cohesion", "capillary", "viscosity", "all",
-                                  "isotropic"])
+                                  "isotropic", "capillary_energy"])
 def test_rates_match_reference_3d_float64(case):
     run_case(3, case, "float64")
 
@@ -123,12 +138,13 @@ def test_cells_mode_rates_match_reference_2d_float64(case):
     run_case(2, case, "float64", mode="cells")
 
 
-@pytest.mark.parametrize("case", ["cohesion", "all", "isotropic", "adaptive_h"])
+@pytest.mark.parametrize("case", ["cohesion", "all", "isotropic", "adaptive_h", "all_energy"])
 def test_cells_mode_rates_match_reference_3d_float64(case):
     run_case(3, case, "float64", mode="cells")
 
 
-@pytest.mark.parametrize("dim, case", [(2, "all"), (2, "isotropic_adaptive"), (3, "all")])
+@pytest.mark.parametrize("dim, case", [(2, "all"), (2, "isotropic_adaptive"), (3, "all"),
+                                       (2, "all_energy")])
 def test_cells_mode_without_the_neighbour_list(dim, case):
     """Every later pass then searches the cells itself."""
     run_case(dim, case, "float64", mode="cells", neighbour_list=False)
@@ -144,13 +160,14 @@ def test_cells_mode_float32():
     (Effects(cohesion=False), False),
     (Effects(capillary=True), False),
     (Effects(viscosity=True), False),
+    (Effects(capillary_energy=True), True),
 ])
 def test_force_pass_searches_only_within_h_when_the_cohesive_stress_is_isotropic(effects, fused):
     """With an isotropic cohesive stress the force pass's search radius is h (and the core),
     not H; the reference comparisons above check that the rates are unchanged by it."""
     physics = Physics(h=2.5, H=5.0, core_radius=1.1)
     assert effects.cohesion_in_density_pass is fused
-    expected = 2.5 if fused or not effects.cohesion else 5.0
+    expected = 2.5 if (fused and not effects.capillary_energy) or not effects.cohesion else 5.0
     assert physics.force_pass_support(effects) == expected
     adaptive = Effects(adaptive_h=True, anti_clumping=effects.anti_clumping)
     assert physics.force_pass_support(adaptive) == pytest.approx(2.5 * physics.h_max_factor)

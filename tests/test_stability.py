@@ -186,13 +186,15 @@ def test_hot_start_quenched_at_once(equilibration):
     assert rates["rho"].max() > spinodal(0.5)[1]
 
 
-@pytest.mark.parametrize("M", [0.0, 21.0])
-def test_capillary_extremes_conserve_energy(M):
-    """M = 0 and M = 21, thermostat off (total energy conserved), homogeneous start at T = 0.8
-    inside the spinodal. Sanity: without capillarity the density fluctuations grow (spinodal
+@pytest.mark.parametrize("M, form", [(0.0, "tensor"), (21.0, "tensor"), (21.0, "energy")])
+def test_capillary_extremes_conserve_energy(M, form):
+    """M = 0 and M = 21 (the paper's tensor and the energy-derived force), thermostat off (total
+    energy conserved, E_cap in it for the energy form), homogeneous start at T = 0.8 inside the
+    spinodal. Sanity: without capillarity the density fluctuations grow (spinodal
     decomposition); M = 21 cuts off every mode shorter than 2 pi sqrt(M rho / |dp/drho|) ~ 25,
     the box, so the lattice noise is smoothed out instead."""
-    params = SceneParameters(n_particles=200, initial_temperature=0.8, temperature=0.8, M=M, seed=1)
+    params = SceneParameters(n_particles=200, initial_temperature=0.8, temperature=0.8, M=M, seed=1,
+                             capillary_form=form)
     batch = scene_batch(params, (1, 2), thermostat=False)
     apply_time_step(batch, "auto")
     std0 = batch.evaluate_rates()["rho"].std(axis=1)

@@ -41,7 +41,8 @@ PRECISIONS = {"float32": wp.float32, "float64": wp.float64}
 #: evaluates them again (a field of an effect that is off has length 1 and is left alone)
 PARTICLE_ARRAYS = ("x", "v", "u", "mass", "particle_id", "rho", "rhobar", "temperature",
                    "sound_speed", "stress_h", "stress_H", "velocity_gradient", "grad_rhobar",
-                   "lap_rhobar", "core_energy", "hs", "dvdt", "dudt")
+                   "lap_rhobar", "capillary_energy", "capillary_potential", "core_energy", "hs",
+                   "dvdt", "dudt")
 _INT_MAX = np.iinfo(np.int32).max
 
 
@@ -240,8 +241,13 @@ class Batch:
         self.stress_H = wp.zeros(n if self.effects.cohesion else 1, dtype=k.stress_t, device=dev)
         e = self.effects
         self.velocity_gradient = wp.zeros(n if e.viscosity else 1, dtype=k.mat, device=dev)
-        self.grad_rhobar = wp.zeros(n if e.capillary else 1, dtype=k.vec, device=dev)
+        cap = e.capillary or e.capillary_energy
+        self.grad_rhobar = wp.zeros(n if cap else 1, dtype=k.vec, device=dev)
         self.lap_rhobar = wp.zeros(n if e.capillary else 1, dtype=scalar, device=dev)
+        #: e_i and phi_i = dE_cap / drhobar_i of the capillary energy (capillary_energy)
+        self.capillary_energy = wp.zeros(n if e.capillary_energy else 1, dtype=scalar, device=dev)
+        self.capillary_potential = wp.zeros(n if e.capillary_energy else 1, dtype=scalar,
+                                            device=dev)
         self.core_energy = wp.zeros(n if e.anti_clumping else 1, dtype=scalar, device=dev)
         self.hs = wp.zeros(n if e.adaptive_h else 1, dtype=scalar, device=dev)
         self._log_pilot = wp.zeros(n if e.adaptive_h else 1, dtype=scalar, device=dev)
@@ -313,19 +319,28 @@ class Batch:
                           self.hs, self.rho, self.rhobar, self._M, s(p.a), s(p.b), s(p.kb), s(p.eta),
                           s(p.eta_v), self.temperature, self.sound_speed, self.stress_h, self.stress_H,
                           self.velocity_gradient, self.grad_rhobar, self.lap_rhobar,
-                          *self._list_inputs()], device=dev)
+                          self.capillary_energy, *self._list_inputs()], device=dev)
+        if k.capillary_adjoint is not None:
+            wp.launch(k.capillary_adjoint, dim=n,
+                      inputs=[*g, self._force_query_radius, x, self.replica, self.status,
+                              self.mass, self.box_vec, h0, H0, self.hs, self.rhobar,
+                              self.grad_rhobar, self._M, self.capillary_energy,
+                              self.capillary_potential, *self._list_inputs()], device=dev)
         wp.launch(k.forces, dim=n,
                   inputs=[*g, self._force_query_radius, x, v, self.replica, self.status, self.mass,
                           self.box_vec, h0, H0, self.hs, self.rho, self.temperature,
                           self.sound_speed, self.stress_h, self.stress_H, s(p.alpha), s(p.beta),
-                          s(p.conductivity), s(p.core_strength), s(p.core_radius), self.dvdt,
+                          s(p.conductivity), s(p.core_strength), s(p.core_radius), self._M,
+                          self.rhobar, self.grad_rhobar, self.capillary_potential, self.dvdt,
                           self.dudt, self.core_energy, *self._list_inputs()], device=dev)
 
     def evaluate_rates(self) -> dict[str, np.ndarray]:
         """Evaluate the rates once at the current state and return them as NumPy arrays:
         rho, rhobar, temperature, sound_speed, h (R, N); dvdt (R, N, d); dudt (R, N); and, when
         their effects are on, velocity_gradient (R, N, d, d), grad_rhobar (R, N, d),
-        lap_rhobar (R, N), core_energy (R,) (the pair potential Phi of each replica)."""
+        lap_rhobar (R, N) (capillary), capillary_potential (R, N) (capillary_energy: phi_i);
+        core_energy (R,) (the pair potential Phi of each replica) and capillary_energy (R,)
+        (E_cap of each replica; zero unless capillary_energy is on)."""
         self.rates(self.x, self.v, self.u)
         self.integrator.invalidate()
         read = self.particle_reader()
@@ -336,10 +351,14 @@ class Batch:
                     else np.full((self.n_replicas, self.n_per_replica), self.physics.h))
         if self.effects.viscosity:
             out["velocity_gradient"] = read(self.velocity_gradient)
-        if self.effects.capillary:
+        if self.effects.capillary or self.effects.capillary_energy:
             out["grad_rhobar"] = read(self.grad_rhobar)
+        if self.effects.capillary:
             out["lap_rhobar"] = read(self.lap_rhobar)
+        if self.effects.capillary_energy:
+            out["capillary_potential"] = read(self.capillary_potential)
         out["core_energy"] = self._core_energy()
+        out["capillary_energy"] = self._capillary_energy()
         return out
 
     # ------------------------------------------------------------------ stepping
@@ -495,17 +514,27 @@ class Batch:
             self.u.assign(wp.array(self._to_storage(u), dtype=self.scalar, device=self.device))
         self.integrator.invalidate()
 
-    def _core_energy(self) -> np.ndarray:
-        if not self.effects.anti_clumping:
+    def _replica_total(self, on: bool, per_particle: wp.array) -> np.ndarray:
+        """(R,) sums of a per-particle potential energy of the latest rate evaluation, zeros
+        while its term is off."""
+        if not on:
             return np.zeros(self.n_replicas)
-        return self._sum(self.core_energy, wp.zeros(self.n_replicas, dtype=wp.float64,
-                                                     device=self.device)).numpy()
+        return self._sum(per_particle, wp.zeros(self.n_replicas, dtype=wp.float64,
+                                                device=self.device)).numpy()
+
+    def _core_energy(self) -> np.ndarray:
+        return self._replica_total(self.effects.anti_clumping, self.core_energy)
+
+    def _capillary_energy(self) -> np.ndarray:
+        return self._replica_total(self.effects.capillary_energy, self.capillary_energy)
 
     def energies(self) -> dict[str, np.ndarray]:
         """Per-replica energies (R,) float64 at the current state, summed on the device:
-        kinetic sum m v^2/2, internal sum m u, core (anti-clumping potential Phi, from the latest
-        rate evaluation), total = kinetic + internal + core, thermostat_work (energy added so
-        far) and mean_temperature (mass-weighted, from the latest rate evaluation)."""
+        kinetic sum m v^2/2, internal sum m u, core (anti-clumping potential Phi) and capillary
+        (E_cap of the energy-derived capillary force; zero otherwise), both from the latest
+        rate evaluation, total = kinetic + internal + core + capillary, thermostat_work
+        (energy added so far) and mean_temperature (mass-weighted, from the latest rate
+        evaluation)."""
         if self._speed2 is None:
             self._speed2 = wp.zeros(self.n_total, dtype=self.scalar, device=self.device)
         wp.launch(_half_speed_squared_kernel(self.dim, self.scalar), dim=self.n_total,
@@ -515,8 +544,10 @@ class Batch:
         internal = self._sum(self.u, out, self.mass).numpy().copy()
         mean_T = self._sum(self.temperature, out, self.mass).numpy() / self._total_mass.numpy()
         core = self._core_energy()
-        return {"kinetic": kinetic, "internal": internal, "core": core,
-                "total": kinetic + internal + core, "thermostat_work": self.thermostat_work.numpy().copy(),
+        cap = self._capillary_energy()
+        return {"kinetic": kinetic, "internal": internal, "core": core, "capillary": cap,
+                "total": kinetic + internal + core + cap,
+                "thermostat_work": self.thermostat_work.numpy().copy(),
                 "mean_temperature": mean_T}
 
     def replica_status(self) -> list[dict]:

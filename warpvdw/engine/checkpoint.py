@@ -45,7 +45,8 @@ VERSION = 1
 BATCH_ARRAYS = (
     "x", "v", "u", "mass", "status", "failed_step", "_pending", "thermostat_work", "_target",
     "_M", "_total_mass", "rho", "rhobar", "temperature", "sound_speed", "stress_h", "stress_H",
-    "velocity_gradient", "grad_rhobar", "lap_rhobar", "core_energy", "hs", "_log_pilot",
+    "velocity_gradient", "grad_rhobar", "lap_rhobar", "capillary_energy", "capillary_potential",
+    "core_energy", "hs", "_log_pilot",
     "_log_mean", "dvdt", "dudt", "particle_id",
 )
 

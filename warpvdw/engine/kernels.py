@@ -78,3 +78,33 @@ def lucy(dim: int, scalar):
         return c_f / hd * s * s
 
     return kernel_w, kernel_f
+
+
+@functools.lru_cache(maxsize=None)
+def lucy_hessian(dim: int, scalar):
+    """``hessian(d, r, h) -> mat``: the Hessian of W(|d|, h) with respect to d (d x d), for the
+    separation d = r_ij of length r:
+
+        d^2 W / dd dd = -F 1 - (dF/dr / r) d d^T = -F 1 + 24 C_d (1 - q) / h^(d+3) d d^T / r,
+
+    finite at r = 0 (d d^T / r -> 0; the function returns -F(0) 1 there)."""
+    vec = wp.types.vector(dim, scalar)
+    mat = wp.types.matrix((dim, dim), scalar)
+    _, kernel_f = lucy(dim, scalar)
+    c_s = scalar(24.0 * lucy_normalisation(dim))
+    one = scalar(1.0)
+    zero = scalar(0.0)
+
+    @wp.func
+    def kernel_hessian(d: vec, r: scalar, h: scalar) -> mat:
+        ident = wp.identity(n=wp.static(dim), dtype=scalar)
+        out = -kernel_f(r, h) * ident
+        q = r / h
+        if q < one and r > zero:
+            hd = h * h * h
+            for _ in range(wp.static(dim)):
+                hd = hd * h
+            out = out + (c_s * (one - q) / (hd * r)) * wp.outer(d, d)
+        return out
+
+    return kernel_hessian

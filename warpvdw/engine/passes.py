@@ -8,11 +8,14 @@ two for the adaptive smoothing length, `warpvdw.engine.terms.adaptive_h`):
    long-range stress (`Effects.cohesion_in_density_pass`) this pass also sums the cohesive
    pair force and work, so pass 3 searches only within h.
 2. ``stress``: the per-particle equation of state (repulsion, cohesion) and, with a tensor
-   stress, the gradient pass (viscosity's velocity gradient, capillary's grad and laplacian
-   of rhobar). It stores A^h = P^h / rho^2 and A^H = P^H / rhobar^2, scalars without a tensor
-   stress, d x d matrices with one.
+   stress or the energy-derived capillary force, the gradient pass (viscosity's velocity
+   gradient, the capillary grad and laplacian of rhobar). It stores A^h = P^h / rho^2 and
+   A^H = P^H / rhobar^2, scalars without a tensor stress, d x d matrices with one.
+2b. ``capillary_adjoint`` (only with ``capillary_energy``): phi_i = dE_cap / drhobar_i, which
+   the force needs of both particles of a pair (`warpvdw.engine.terms.capillary_energy`).
 3. ``forces``: dv_i/dt and du_i/dt, each term adding its pair contribution in turn
-   (repulsion, artificial viscosity, conduction, cohesion on the tensor path, the core).
+   (repulsion, artificial viscosity, conduction, cohesion on the tensor path, the capillary
+   energy's force, the core).
 
 `make_rate_kernels` builds the kernels for one (effects, dim, precision, neighbour mode): a
 term that is off is absent from the generated code (``wp.static``), and the terms add into
@@ -34,6 +37,7 @@ from warpvdw.engine.terms import (
     anti_clumping,
     artificial_viscosity,
     capillary,
+    capillary_energy,
     cohesion,
     conduction,
     repulsion,
@@ -59,7 +63,8 @@ STATUS_REASONS = {
 def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str,
                       heat_in_forces: bool = True, listed: bool = False) -> SimpleNamespace:
     """Warp kernels for one effect set: ``pilot_density``, ``adaptive_length`` (ADKE),
-    ``density``, ``stress``, ``forces`` and the types ``vec``, ``mat``, ``stress_t``.
+    ``density``, ``stress``, ``capillary_adjoint`` (None unless ``effects.capillary_energy``),
+    ``forces`` and the types ``vec``, ``mat``, ``stress_t``.
 
     Args:
         effects: the terms to compile in.
@@ -80,10 +85,13 @@ def make_rate_kernels(effects: Effects, dim: int, scalar, mode: str,
     types = SimpleNamespace(vec=vec, mat=mat, stress_t=stress_t)
     density = _density_pass(effects, dim, scalar, mode, types, listed)
     stress = _stress_pass(effects, dim, scalar, mode, types, listed)
+    adjoint = (_capillary_adjoint_pass(effects, dim, scalar, mode, types, listed)
+               if effects.capillary_energy else None)
     forces = _force_pass(effects, dim, scalar, mode, types, heat_in_forces, listed)
     pilot, length = adaptive_h.kernels(dim, scalar, mode)
     return SimpleNamespace(pilot_density=pilot, adaptive_length=length, density=density,
-                           stress=stress, forces=forces, vec=vec, mat=mat, stress_t=stress_t)
+                           stress=stress, capillary_adjoint=adjoint, forces=forces, vec=vec,
+                           mat=mat, stress_t=stress_t)
 
 
 def _density_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool):
@@ -161,8 +169,8 @@ def _density_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool
 
 
 def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool):
-    """Pass 2: the equation of state and, with a tensor stress, the gradient pass (over the
-    density pass's neighbour list when ``listed``)."""
+    """Pass 2: the equation of state and, with a tensor stress or the capillary energy, the
+    gradient pass (over the density pass's neighbour list when ``listed``)."""
     vec, mat, stress_t = t.vec, t.mat, t.stress_t
     _, kernel_f = lucy(dim, scalar)
     min_image, _ = periodic_functions(dim, scalar)
@@ -172,9 +180,13 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
     cohesive_temperature = cohesion.funcs(dim, scalar, stress_t, effects.tensor_stress)["temperature"]
     visc_gradient, visc_stress = viscosity.funcs(dim, scalar)
     cap_gradient, cap_stress = capillary.funcs(dim, scalar)
+    cap_energy = capillary_energy.funcs(dim, scalar)[0]
     with_cohesion, with_viscosity, with_capillary = (effects.cohesion, effects.viscosity,
                                                      effects.capillary)
+    with_cap_energy = effects.capillary_energy
+    with_grad_rhobar = with_capillary or with_cap_energy
     tensor = effects.tensor_stress
+    gradients = effects.gradient_pass
     zero = scalar(0.0)
 
     @wp.func
@@ -191,7 +203,7 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
         if wp.static(with_viscosity):
             if rr < h_ij * h_ij:
                 G = visc_gradient(G, mass[j], rho[j], v[j] - vi, -kernel_f(dist, h_ij) * d)
-        if wp.static(with_capillary):
+        if wp.static(with_grad_rhobar):
             if rr < H_ij * H_ij:
                 g, lap = cap_gradient(g, lap, mass[j], rhobar[j], rb_i, kernel_f(dist, H_ij), d)
         return G, g, lap
@@ -207,8 +219,9 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
                temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
                stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
                velocity_gradient: wp.array(dtype=mat), grad_rhobar: wp.array(dtype=vec),
-               lap_rhobar: wp.array(dtype=scalar), nbr: wp.array(dtype=wp.int32),
-               nbr_count: wp.array(dtype=wp.int32), capacity: int):
+               lap_rhobar: wp.array(dtype=scalar), capillary_energy: wp.array(dtype=scalar),
+               nbr: wp.array(dtype=wp.int32), nbr_count: wp.array(dtype=wp.int32),
+               capacity: int):
         tid = wp.tid()
         i = search.point_id(grid, tid)
         r = replica[i]
@@ -223,7 +236,7 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
         temperature[i] = T_i
         p_rep = pressure(rho_i, T_i, kb, b)
         sound_speed[i] = sound(rho_i, T_i, kb, b)
-        if wp.static(tensor):
+        if wp.static(gradients):
             xi = x[i]
             vi = v[i]
             G = mat()
@@ -241,6 +254,11 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
                 while search.advance(grid, query, j):
                     G, g, lap = gradient_pair(G, g, lap, i, j, xi, vi, rb_i, x, v, mass, rho,
                                               rhobar, hs, box, h0, H0)
+            if wp.static(with_grad_rhobar):
+                grad_rhobar[i] = g
+            if wp.static(with_cap_energy):
+                capillary_energy[i] = cap_energy(mass[i], gradient_coefficient[r], rb_i, g)
+        if wp.static(tensor):
             ident = wp.identity(n=wp.static(dim), dtype=scalar)
             P_h = p_rep * ident
             if wp.static(with_viscosity):
@@ -249,7 +267,6 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
             P_H = (-a * rb_i * rb_i) * ident
             if wp.static(with_capillary):
                 P_H = cap_stress(P_H, gradient_coefficient[r], rb_i, lap, g)
-                grad_rhobar[i] = g
                 lap_rhobar[i] = lap
             stress_h[i] = P_h / (rho_i * rho_i)
             if wp.static(with_cohesion):
@@ -262,15 +279,83 @@ def _stress_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool)
     return stress
 
 
+def _capillary_adjoint_pass(effects: Effects, dim: int, scalar, mode: str, t, listed: bool):
+    """Pass 2b: phi_i = dE_cap / drhobar_i of the capillary energy
+    (`warpvdw.engine.terms.capillary_energy`), from the neighbours' grad rhobar (over the
+    density pass's neighbour list when ``listed``)."""
+    vec = t.vec
+    _, kernel_f = lucy(dim, scalar)
+    min_image, _ = periodic_functions(dim, scalar)
+    search = search_functions(mode)
+    pair_lengths = adaptive_h.funcs(dim, scalar, effects.adaptive_h)
+    _, weight, adjoint_pair, _ = capillary_energy.funcs(dim, scalar)
+
+    @wp.func
+    def neighbour(phi: scalar, i: int, j: int, xi: vec, m_i: scalar, rb_i: scalar, A_i: vec,
+                  M: scalar, x: wp.array(dtype=vec), mass: wp.array(dtype=scalar),
+                  rhobar: wp.array(dtype=scalar), grad_rhobar: wp.array(dtype=vec),
+                  hs: wp.array(dtype=scalar), box: vec, h0: scalar, H0: scalar):
+        d = min_image(xi - x[j], box)
+        rr = wp.dot(d, d)
+        _, H_ij = pair_lengths(hs, i, j, h0, H0)
+        if rr < H_ij * H_ij:
+            m_j = mass[j]
+            rb_j = rhobar[j]
+            A_j = weight(m_j, M, rb_j, grad_rhobar[j])
+            phi = adjoint_pair(phi, m_i, m_j, rb_i, rb_j, A_i, A_j,
+                               -kernel_f(wp.sqrt(rr), H_ij) * d)
+        return phi
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def capillary_adjoint(grid: search.grid_t, points: wp.array(dtype=wp.vec3), qr: float,
+                          x: wp.array(dtype=vec), replica: wp.array(dtype=wp.int32),
+                          status: wp.array(dtype=wp.int32), mass: wp.array(dtype=scalar),
+                          box: vec, h0: scalar, H0: scalar, hs: wp.array(dtype=scalar),
+                          rhobar: wp.array(dtype=scalar), grad_rhobar: wp.array(dtype=vec),
+                          gradient_coefficient: wp.array(dtype=scalar),
+                          capillary_energy: wp.array(dtype=scalar),
+                          capillary_potential: wp.array(dtype=scalar),
+                          nbr: wp.array(dtype=wp.int32), nbr_count: wp.array(dtype=wp.int32),
+                          capacity: int):
+        tid = wp.tid()
+        i = search.point_id(grid, tid)
+        r = replica[i]
+        if status[r] != 0:
+            return
+        xi = x[i]
+        m_i = mass[i]
+        rb_i = rhobar[i]
+        M = gradient_coefficient[r]
+        A_i = weight(m_i, M, rb_i, grad_rhobar[i])
+        phi = -capillary_energy[i] / rb_i
+        count = int(-1)
+        if wp.static(listed):
+            count = listed_length(nbr_count, tid, capacity)
+        for c in range(count):
+            phi = neighbour(phi, i, listed_neighbour(nbr, nbr_count, c, tid), xi, m_i, rb_i, A_i,
+                            M, x, mass, rhobar, grad_rhobar, hs, box, h0, H0)
+        if count < 0:
+            query = search.begin(grid, points[i], qr, r)
+            j = int(0)
+            while search.advance(grid, query, j):
+                phi = neighbour(phi, i, j, xi, m_i, rb_i, A_i, M, x, mass, rhobar, grad_rhobar,
+                                hs, box, h0, H0)
+        capillary_potential[i] = phi
+
+    return capillary_adjoint
+
+
 @functools.lru_cache(maxsize=None)
 def pair_forces(effects: Effects, dim: int, scalar, cohesion_pairs: bool, heat: bool):
     """``force_pair(acc, du, phi, i, j, xi, vi, A_hi, A_Hi, x, v, mass, box, h0, H0, hs, rho,
     temperature, sound_speed, stress_h, stress_H, alpha, beta, conductivity, core_strength,
-    core_radius) -> (acc, du, phi)``: one neighbour j != i of i, every active term's pair
-    contribution to dv_i/dt (acc), du_i/dt and the core energy, in the fixed order
-    (repulsion, artificial viscosity, conduction, cohesion, core). ``cohesion_pairs``: add the
-    cohesive pair force (off where the density pass sums it); ``heat``: add the conduction
-    pair. The force pass and the virial (`warpvdw.engine.virial`) both call it."""
+    core_radius, M, rhobar, grad_rhobar, capillary_potential) -> (acc, du, phi)``: one
+    neighbour j != i of i, every active term's pair contribution to dv_i/dt (acc), du_i/dt
+    and the core energy, in the fixed order (repulsion, artificial viscosity, conduction,
+    cohesion, capillary energy, core). ``cohesion_pairs``: add the cohesive pair force (off
+    where the density pass sums it); ``heat``: add the conduction pair. M is replica i's
+    gradient coefficient. The force pass and the virial (`warpvdw.engine.virial`) both call
+    it."""
     vec = wp.types.vector(dim, scalar)
     stress_t = wp.types.matrix((dim, dim), scalar) if effects.tensor_stress else scalar
     _, kernel_f = lucy(dim, scalar)
@@ -281,7 +366,9 @@ def pair_forces(effects: Effects, dim: int, scalar, cohesion_pairs: bool, heat: 
     av_pair = artificial_viscosity.funcs(dim, scalar)
     heat_pair = conduction.funcs(dim, scalar)
     core_pair = anti_clumping.funcs(dim, scalar)
+    _, cap_weight, _, cap_energy_pair = capillary_energy.funcs(dim, scalar)
     with_av, with_core = effects.artificial_viscosity, effects.anti_clumping
+    with_cap_energy = effects.capillary_energy
 
     @wp.func
     def force_pair(acc: vec, du: scalar, phi: scalar, i: int, j: int, xi: vec, vi: vec,
@@ -291,7 +378,8 @@ def pair_forces(effects: Effects, dim: int, scalar, cohesion_pairs: bool, heat: 
                    temperature: wp.array(dtype=scalar), sound_speed: wp.array(dtype=scalar),
                    stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
                    alpha: scalar, beta: scalar, conductivity: scalar, core_strength: scalar,
-                   core_radius: scalar):
+                   core_radius: scalar, M: scalar, rhobar: wp.array(dtype=scalar),
+                   grad_rhobar: wp.array(dtype=vec), capillary_potential: wp.array(dtype=scalar)):
         d = min_image(xi - x[j], box)
         rr = wp.dot(d, d)
         h_ij, H_ij = pair_lengths(hs, i, j, h0, H0)
@@ -312,6 +400,16 @@ def pair_forces(effects: Effects, dim: int, scalar, cohesion_pairs: bool, heat: 
             if rr < H_ij * H_ij:
                 acc, du = cohesion_pair(acc, du, m_j, A_Hi + stress_H[j], vij,
                                         -kernel_f(dist, H_ij) * d)
+        if wp.static(with_cap_energy):
+            if rr < H_ij * H_ij:
+                m_i = mass[i]
+                rb_i = rhobar[i]
+                rb_j = rhobar[j]
+                acc = cap_energy_pair(acc, m_i, m_j, rb_i, rb_j, capillary_potential[i],
+                                      capillary_potential[j],
+                                      cap_weight(m_i, M, rb_i, grad_rhobar[i]),
+                                      cap_weight(m_j, M, rb_j, grad_rhobar[j]), d, dist, H_ij,
+                                      -kernel_f(dist, H_ij) * d)
         if wp.static(with_core):
             acc, phi = core_pair(acc, phi, rr, d, mass[i], core_strength, core_radius)
         return acc, du, phi
@@ -342,6 +440,8 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
                stress_h: wp.array(dtype=stress_t), stress_H: wp.array(dtype=stress_t),
                alpha: scalar, beta: scalar, conductivity: scalar,
                core_strength: scalar, core_radius: scalar,
+               gradient_coefficient: wp.array(dtype=scalar), rhobar: wp.array(dtype=scalar),
+               grad_rhobar: wp.array(dtype=vec), capillary_potential: wp.array(dtype=scalar),
                dvdt: wp.array(dtype=vec), dudt: wp.array(dtype=scalar),
                core_energy: wp.array(dtype=scalar), nbr: wp.array(dtype=wp.int32),
                nbr_count: wp.array(dtype=wp.int32), capacity: int):
@@ -350,6 +450,7 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
         r = replica[i]
         if status[r] != 0:
             return
+        M = gradient_coefficient[r]
         xi = x[i]
         vi = v[i]
         A_hi = stress_h[i]
@@ -372,7 +473,8 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
                 acc, du, phi = force_pair(acc, du, phi, i, j, xi, vi, A_hi, A_Hi, x, v, mass, box,
                                           h0, H0, hs, rho, temperature, sound_speed, stress_h,
                                           stress_H, alpha, beta, conductivity, core_strength,
-                                          core_radius)
+                                          core_radius, M, rhobar, grad_rhobar,
+                                          capillary_potential)
         if count < 0:
             query = search.begin(grid, points[i], qr, r)
             j = int(0)
@@ -381,7 +483,8 @@ def _force_pass(effects: Effects, dim: int, scalar, mode: str, t, heat_in_forces
                     acc, du, phi = force_pair(acc, du, phi, i, j, xi, vi, A_hi, A_Hi, x, v, mass,
                                               box, h0, H0, hs, rho, temperature, sound_speed,
                                               stress_h, stress_H, alpha, beta, conductivity,
-                                              core_strength, core_radius)
+                                              core_strength, core_radius, M, rhobar, grad_rhobar,
+                                              capillary_potential)
         dvdt[i] = acc
         dudt[i] = du
         if wp.static(with_core):

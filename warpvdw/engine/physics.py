@@ -37,6 +37,11 @@ class Physics:
         conduction_scheme: ``"explicit"`` (default; conduction summed with the other rates,
             its diffusive limit caps dt) or ``"sts"`` (split off and super-time-stepped with
             RKL2 around each step; see `warpvdw.engine.terms.conduction`).
+        capillary_form: with M > 0, ``"tensor"`` (default; the paper's capillary tensor of
+            eq. 3, `warpvdw.engine.terms.capillary`) or ``"energy"`` (the force of the
+            capillary energy sum_i m_i M |grad rhobar_i|^2 / (2 rhobar_i), which leaves the
+            coexisting bulk densities where M = 0 puts them;
+            `warpvdw.engine.terms.capillary_energy`).
     """
 
     dim: int = 2
@@ -60,6 +65,7 @@ class Physics:
     thermostat_tau: float = 0.0
     speed_limit: float = 1.0e3
     conduction_scheme: str = "explicit"
+    capillary_form: str = "tensor"
 
     def __post_init__(self) -> None:
         errors = physics_problems(self)
@@ -79,14 +85,15 @@ class Physics:
         h = self.h * (self.h_max_factor if self.adaptive_h else 1.0)
         return mass * self.kernel_normalisation / h**self.dim
 
-    def max_support(self, effects: "Effects") -> float:
+    def max_support(self, effects: "Effects", leave_out: tuple[str, ...] = ()) -> float:
         """Largest pair distance any active term looks at (sets the hash-grid cell width): the
         largest of the active terms' declared supports, those that scale with h stretched by
-        h_max_factor under ADKE."""
+        h_max_factor under ADKE. ``leave_out``: switches not counted."""
         scale = self.h_max_factor if effects.adaptive_h else 1.0
         reach = 0.0
         for term in TERMS:
-            if term.support is None or not (term.name is None or getattr(effects, term.name)):
+            if term.support is None or term.name in leave_out \
+                    or not (term.name is None or getattr(effects, term.name)):
                 continue
             radius, scales = term.support(self)
             reach = max(reach, radius * (scale if scales else 1.0))
@@ -98,7 +105,7 @@ class Physics:
         and the core; otherwise it is `max_support`."""
         if not effects.cohesion_in_density_pass:
             return self.max_support(effects)
-        return self.max_support(dataclasses.replace(effects, cohesion=False))
+        return self.max_support(effects, leave_out=("cohesion",))
 
 
 @dataclass(frozen=True)
@@ -108,6 +115,7 @@ class Effects:
 
     cohesion: bool = True
     capillary: bool = False
+    capillary_energy: bool = False
     viscosity: bool = False
     artificial_viscosity: bool = False
     conduction: bool = False
@@ -143,6 +151,11 @@ class Effects:
     def tensor_stress(self) -> bool:
         """Whether the pressure tensors are anisotropic (need the gradient pass)."""
         return self.capillary or self.viscosity
+
+    @property
+    def gradient_pass(self) -> bool:
+        """Whether the stress pass visits the neighbours (velocity gradient, grad rhobar)."""
+        return self.tensor_stress or self.capillary_energy
 
     @property
     def cohesion_in_density_pass(self) -> bool:
@@ -187,7 +200,10 @@ def physics_problems(physics: Physics) -> list[str]:
 
 
 def effect_problems(switches: dict) -> list[str]:
-    """Switches that are on without a term they require (`Term.requires`)."""
-    return [f"{name} requires {need} ({SWITCHES[name].summary})"
-            for name, term in SWITCHES.items() if switches.get(name)
-            for need in term.requires if not switches.get(need)]
+    """Switches that are on without a term they require (`Term.requires`), or with one they
+    exclude (`Term.excludes`)."""
+    on = [(name, term) for name, term in SWITCHES.items() if switches.get(name)]
+    return ([f"{name} requires {need} ({term.summary})"
+             for name, term in on for need in term.requires if not switches.get(need)]
+            + [f"{name} excludes {other} ({term.summary})"
+               for name, term in on for other in term.excludes if switches.get(other)])

@@ -329,6 +329,7 @@ def measure_state(batch) -> dict:
     integ = batch.integrator
     names = ("dvdt", "dudt", "rho", "rhobar", "temperature", "sound_speed", "core_energy",
              "hs", "stress_h", "stress_H", "velocity_gradient", "grad_rhobar", "lap_rhobar",
+             "capillary_energy", "capillary_potential",
              "_log_pilot", "_log_mean")
     saved = {n: wp.clone(getattr(batch, n)) for n in names}
     valid = bool(getattr(integ, "rates_valid", False))

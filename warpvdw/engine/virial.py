@@ -2,7 +2,8 @@
 pair function (`warpvdw.engine.passes.pair_forces`), so no pair force is written twice.
 
 For every particle i (one thread), with f_ij the force on i from j of `docs/equations.md`
-(pass 3: both kernels' stresses, artificial viscosity, the core; f_ji = -f_ij),
+(pass 3: both kernels' stresses, artificial viscosity, the capillary energy's force, the
+core; f_ji = -f_ij),
 
     w_i = m_i v_i (x) v_i  +  1/4 sum_{j != i} (r_ij (x) f_ij + f_ij (x) r_ij),
 
@@ -50,12 +51,15 @@ def virial_kernel(effects: Effects, dim: int, scalar, mode: str):
                sound_speed: wp.array(dtype=scalar), stress_h: wp.array(dtype=stress_t),
                stress_H: wp.array(dtype=stress_t), temperature: wp.array(dtype=scalar),
                alpha: scalar, beta: scalar, core_strength: scalar, core_radius: scalar,
+               gradient_coefficient: wp.array(dtype=scalar), rhobar: wp.array(dtype=scalar),
+               grad_rhobar: wp.array(dtype=vec), capillary_potential: wp.array(dtype=scalar),
                kinetic: int, w: wp.array(dtype=mat)):
         tid = wp.tid()
         i = search.point_id(grid, tid)
         r = replica[i]
         if status[r] != 0:
             return
+        M = gradient_coefficient[r]
         xi = x[i]
         vi = v[i]
         m_i = mass[i]
@@ -72,7 +76,8 @@ def virial_kernel(effects: Effects, dim: int, scalar, mode: str):
             # this pair's f_ij / m_i (its work and core energy unused here)
             acc, du, phi = force_pair(vec(), zero, zero, i, j, xi, vi, A_hi, A_Hi, x, v, mass,
                                       box, h0, H0, hs, rho, temperature, sound_speed, stress_h,
-                                      stress_H, alpha, beta, zero, core_strength, core_radius)
+                                      stress_H, alpha, beta, zero, core_strength, core_radius,
+                                      M, rhobar, grad_rhobar, capillary_potential)
             f = m_i * acc
             d = min_image(xi - x[j], box)
             W += quarter * (wp.outer(d, f) + wp.outer(f, d))
@@ -97,8 +102,9 @@ def particle_virials(batch, kinetic: bool = True) -> np.ndarray:
                       batch.x, batch.v, batch.replica, batch.status, batch.mass, batch.box_vec,
                       s(p.h), s(p.H), batch.hs, batch.rho, batch.sound_speed, batch.stress_h,
                       batch.stress_H, batch.temperature, s(p.alpha), s(p.beta),
-                      s(p.core_strength),
-                      s(p.core_radius), int(kinetic), out], device=batch.device)
+                      s(p.core_strength), s(p.core_radius), batch._M, batch.rhobar,
+                      batch.grad_rhobar, batch.capillary_potential, int(kinetic), out],
+              device=batch.device)
     w = batch.particle_array(out)
     w[~np.asarray(batch.running, bool)] = np.nan
     return w

@@ -24,6 +24,8 @@
     reduces to in a uniform fluid). Its anisotropy is only the capillary tensor (and viscous
     noise), so it is the square-gradient part M int (d rhobar/dx)^2 dx; the non-local
     anisotropy of the cohesive kernel H across the interface is missing (it is zero at M = 0).
+    With ``capillary_form: energy`` there is no capillary stress field (the capillary force
+    comes from an energy), so this estimate is NaN; the pair virial includes that force.
 
   Profiles over the new dimension ``x_bin`` (bin centres in units of the box length, slab
   centre at 0.5): ``density_profile`` (the SPH mass-density field averaged over y, exact
@@ -568,7 +570,8 @@ class SlabObserver:
             c = centres[r]
             w = virials[r]
             vir[r] = w.sum(axis=0)
-            fld[r] = _field(batch, a, r).sum(axis=0)
+            if not batch.effects.capillary_energy:   # (no capillary stress field: NaN)
+                fld[r] = _field(batch, a, r).sum(axis=0)
             k = _x_bins(x, box, nb, c)
             pn[r] = np.bincount(k, weights=w[:, 0, 0], minlength=nb) / bin_volume
             ptr = np.mean([w[:, t, t] for t in range(1, d)], axis=0)

@@ -61,8 +61,11 @@ class SceneParameters:
         mass: particle mass m.
         h, H: repulsive and cohesive support radii.
         eta, eta_v, conductivity, alpha, beta, core_strength, core_radius, adaptive_h,
-            conduction_scheme: see `warpvdw.engine.physics.Physics` ("explicit" or "sts",
-            the super-time-stepped conduction of `warpvdw.engine.terms.conduction`).
+            conduction_scheme, capillary_form: see `warpvdw.engine.physics.Physics`
+            (conduction_scheme "explicit" or "sts", the super-time-stepped conduction of
+            `warpvdw.engine.terms.conduction`; capillary_form "tensor", the paper's, or
+            "energy", the force of the capillary energy,
+            `warpvdw.engine.terms.capillary_energy`).
         conduction_stages: with ``conduction_scheme: sts``, the RKL2 stages of each conduction
             half step: an integer >= 2, or "auto": from dt and the Gershgorin bound of a probe
             of the configuration (`time_step_for_scene`; a sweep resolves it once for its grid,
@@ -118,6 +121,7 @@ class SceneParameters:
     core_radius: float = 0.0
     adaptive_h: bool = False
     conduction_scheme: str = "explicit"
+    capillary_form: str = "tensor"
     conduction_stages: int | Literal["auto"] = "auto"
     initial_temperature: float = 1.5
     integrator: str = "verlet"
@@ -150,7 +154,8 @@ class SceneParameters:
         return Physics(dim=self.dim, h=self.h, H=self.H, eta=self.eta, eta_v=self.eta_v,
                        conductivity=self.conductivity, alpha=self.alpha, beta=self.beta,
                        core_strength=self.core_strength, core_radius=self.core_radius,
-                       adaptive_h=self.adaptive_h, conduction_scheme=self.conduction_scheme)
+                       adaptive_h=self.adaptive_h, conduction_scheme=self.conduction_scheme,
+                       capillary_form=self.capillary_form)
 
     def box_lengths(self) -> np.ndarray:
         """(d,) box lengths: explicit ``box`` or sized from n_particles / mean_density."""
@@ -320,6 +325,11 @@ def _check_effects(v: dict, chk: _Checker, loc, effects: dict, Ms) -> bool:
                     chk.add(loc("effects") + (need,), False,
                             f"{need} on while {name} is ({term.summary}), or set "
                             f"effects.{name}: false")
+            for other in term.excludes:
+                if on and effects.get(other):
+                    chk.add(loc("effects") + (other,), True,
+                            f"{other} off while {name} is on ({term.summary})")
+                    fine = False
     return fine
 
 

@@ -17,7 +17,14 @@ class NumpyReplica:
     """One replica: positions x (N, d), velocities v (N, d), specific internal energy u (N,),
     masses m (N,), box (d,), in float64."""
 
+    #: the switches it implements; a batch with any other term on is refused
+    SUPPORTED = ("cohesion", "capillary", "viscosity", "conduction", "thermostat")
+
     def __init__(self, x, v, u, m, box, physics, effects, target_temperature=1.0, M=0.0):
+        extra = [k for k, on in effects.as_dict().items() if on and k not in self.SUPPORTED]
+        if extra:
+            raise ValueError(f"effects: {extra} not in the NumPy baseline; allowed: "
+                             f"{list(self.SUPPORTED)}")
         self.box = np.asarray(box, float)
         self.x = np.mod(np.asarray(x, float), self.box)
         self.v = np.array(v, float)

@@ -7,6 +7,7 @@ them; `Effects`, the parameter checks, the supports and the time-step rule are d
 | repulsion | (always) | h | p_rep, its pair force; acoustic step limit |
 | cohesion | cohesion | H | rhobar, -a rhobar^2, its pair force |
 | capillary | capillary | H | grad and laplacian of rhobar, the capillary tensor |
+| capillary_energy | capillary_energy | H | grad rhobar, the force of the capillary energy |
 | viscosity | viscosity | h | velocity gradient, viscous stress |
 | artificial_viscosity | artificial_viscosity | h | Monaghan Pi_ij |
 | conduction | conduction | h | pairwise heat flux |
@@ -20,6 +21,7 @@ from warpvdw.engine.terms import (
     anti_clumping,
     artificial_viscosity,
     capillary,
+    capillary_energy,
     cohesion,
     conduction,
     repulsion,
@@ -28,8 +30,9 @@ from warpvdw.engine.terms import (
 )
 from warpvdw.engine.terms.base import Coefficient, StepState, Term
 
-TERMS = tuple(m.TERM for m in (repulsion, cohesion, capillary, viscosity, artificial_viscosity,
-                               conduction, anti_clumping, adaptive_h, thermostat))
+TERMS = tuple(m.TERM for m in (repulsion, cohesion, capillary, capillary_energy, viscosity,
+                               artificial_viscosity, conduction, anti_clumping, adaptive_h,
+                               thermostat))
 #: The switchable terms by their `Effects` name.
 SWITCHES = {t.name: t for t in TERMS if t.name is not None}
 

@@ -84,6 +84,7 @@ class Term:
         coefficients: the `Physics` fields it reads, with their ranges.
         default_on: ``(physics, M) -> bool``: on by default when its coefficients say so.
         requires: switches that must be on with it.
+        excludes: switches that must be off with it.
         support: ``physics -> (radius, scales_with_h)``: the longest pair distance it reads
             (scaled by ``h_max_factor`` under ADKE when ``scales_with_h``).
         step_limit: ``StepState -> {limit name: theory step}`` (before calibration).
@@ -96,6 +97,7 @@ class Term:
     coefficients: tuple[Coefficient, ...] = ()
     default_on: Callable | None = None
     requires: tuple[str, ...] = ()
+    excludes: tuple[str, ...] = ()
     support: Callable | None = None
     step_limit: Callable | None = None
     calibration: dict = field(default_factory=dict)

@@ -1,4 +1,5 @@
-"""Capillary tensor (eq. 3 of the paper), on when M > 0, built from rhobar with kernel H:
+"""Capillary tensor (eq. 3 of the paper), on when M > 0 and ``capillary_form`` is "tensor" (the
+default; "energy" is `warpvdw.engine.terms.capillary_energy`), built from rhobar with kernel H:
 
     grad rhobar_i = sum_j (m_j / rhobar_j) (rhobar_j - rhobar_i) grad_i W(r_ij, H),
     lap rhobar_i  = sum_j (m_j / rhobar_j) (rhobar_j - rhobar_i) 2 F(r_ij, H)   (Brookshaw),
@@ -16,6 +17,15 @@ import warp as wp
 from warpvdw.engine.kernels import KAPPA_CAP
 from warpvdw.engine.terms.base import Term
 
+#: `Physics.capillary_form`: the paper's tensor, or the force of the capillary energy
+FORMS = ("tensor", "energy")
+
+
+def _check(physics) -> list[str]:
+    if physics.capillary_form not in FORMS:
+        return [f"capillary_form: got {physics.capillary_form!r}; allowed: one of {FORMS}"]
+    return []
+
 
 def _capillary(s) -> dict:
     if s.M_max <= 0:
@@ -26,11 +36,13 @@ def _capillary(s) -> dict:
 TERM = Term(
     name="capillary",
     summary="capillary (Korteweg) tensor of eq. 3 with the per-replica gradient coefficient M",
-    default_on=lambda physics, M: bool((M != 0).any()),
+    default_on=lambda physics, M: bool((M != 0).any()) and physics.capillary_form == "tensor",
     requires=("cohesion",),
+    excludes=("capillary_energy",),
     support=lambda p: (p.H, True),
     step_limit=_capillary,
     calibration={"capillary": {"verlet": 0.58, "rk4": 0.58}},
+    check=_check,
 )
 
 
