@@ -37,6 +37,9 @@ EFFECT_SETS = {
     "isothermal": (dict(cohesion=True, capillary=True, viscosity=True, conduction=False, thermostat=True),
                    dict(eta=0.1)),
     "capillary": (dict(cohesion=True, capillary=True, thermostat=False), dict()),
+    # the full set with the energy-derived capillary force in place of the tensor
+    "full_energy": (dict(cohesion=True, capillary_energy=True, viscosity=True, conduction=True,
+                         thermostat=True), dict(eta=0.1, conductivity=2.0, capillary_form="energy")),
     "cohesion": (dict(cohesion=True, thermostat=False), dict()),
 }
 
