@@ -10,7 +10,22 @@ from warpvdw.studies.baseline import NumpyReplica
 from warpvdw.studies.bench import EFFECT_SETS
 
 
-@pytest.mark.parametrize("effect_set", list(EFFECT_SETS))
+BASELINE_SETS = [name for name, (eff, _) in EFFECT_SETS.items()
+                 if not NumpyReplica.unsupported(Effects(**eff))]
+
+
+def test_baseline_covers_the_tensor_sets_and_refuses_the_rest():
+    """The energy-derived capillary force is not in the baseline: it is refused, not run as
+    something else (and `warpvdw bench --baseline` leaves its rows out)."""
+    assert {"full", "isothermal", "capillary", "cohesion"} <= set(BASELINE_SETS)
+    assert "full_energy" not in BASELINE_SETS
+    eff, phys = EFFECT_SETS["full_energy"]
+    with pytest.raises(ValueError, match=r"\['capillary_energy'\] not in the NumPy baseline"):
+        NumpyReplica(np.zeros((4, 2)), np.zeros((4, 2)), np.ones(4), 1.0, np.array([15.0, 13.0]),
+                     Physics(**phys), Effects(**eff))
+
+
+@pytest.mark.parametrize("effect_set", BASELINE_SETS)
 def test_baseline_rates_and_steps_match_engine(effect_set):
     eff_over, phys_over = EFFECT_SETS[effect_set]
     physics = Physics(h=2.5, H=5.0, **phys_over)

@@ -164,7 +164,8 @@ def test_cells_mode_float32():
 ])
 def test_force_pass_searches_only_within_h_when_the_cohesive_stress_is_isotropic(effects, fused):
     """With an isotropic cohesive stress the force pass's search radius is h (and the core),
-    not H; the reference comparisons above check that the rates are unchanged by it."""
+    not H, unless another term's pairs reach H (the capillary energy's, whose stress stays
+    isotropic); the reference comparisons above check that the rates are unchanged by it."""
     physics = Physics(h=2.5, H=5.0, core_radius=1.1)
     assert effects.cohesion_in_density_pass is fused
     expected = 2.5 if (fused and not effects.capillary_energy) or not effects.cohesion else 5.0

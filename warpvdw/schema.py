@@ -33,7 +33,7 @@ from warpvdw.scenes.coexistence import STATUS_VALUES, VAPOUR_STATUS_VALUES
 
 ATTRS = {
     "temperature": dict(long_name="thermostat target temperature k_b T", **U.TEMPERATURE),
-    "M": dict(long_name="gradient coefficient of the capillary tensor (eq. 3)",
+    "M": dict(long_name="gradient coefficient M of the capillary term (eq. 3, or its energy)",
               **U.GRADIENT_COEFFICIENT),
     "replica": dict(long_name="replica index within a grid point (seed = base seed + replica)",
                     **U.DIMENSIONLESS),

@@ -25,8 +25,9 @@ and did not settle in 10^6 steps; hence the direct solve.)
 
 `--capillary variational` replaces the tensor C by the force of an energy, a_x = -d mu_cap/dx
 with mu_cap = dE_cap/dn and E_cap = int n M g^2 / (2 rhobar) dx (the continuum of
-sum_i m_i M |g_i|^2 / (2 rhobar_i)): a candidate for the engine, not in it. E_cap vanishes in
-a uniform bulk, so this force cannot move the coexisting densities; the paper's C does.
+sum_i m_i M |g_i|^2 / (2 rhobar_i), the engine's `capillary_form: energy`). E_cap vanishes in
+a uniform bulk, so in this limit the force cannot move the coexisting densities; the paper's
+C does.
 
     python benchmarks/coexistence/mean_field.py --temperatures 0.9 1.0 --M 0 1 [--length 160]
 
@@ -128,7 +129,7 @@ def acceleration(slab: Slab, n: np.ndarray, T: float, M: float, capillary: str =
                  fluid: VanDerWaals = VanDerWaals()) -> np.ndarray:
     """a_x (N,) of the mass density n (N,) at rest and uniform temperature T. capillary:
     "paper", the tensor C of docs/equations.md carried by the H kernel; "variational", the
-    force -d mu_cap / dx of the energy E_cap instead (not in the engine: a candidate)."""
+    force -d mu_cap / dx of the energy E_cap instead (the engine's capillary_form: energy)."""
     f = fields(slab, n, M)
     rho, rhobar = f["rho"], f["rhobar"]
     P_H = fluid.cohesive_pressure(rhobar)

@@ -532,7 +532,8 @@ class Batch:
         """Per-replica energies (R,) float64 at the current state, summed on the device:
         kinetic sum m v^2/2, internal sum m u, core (anti-clumping potential Phi) and capillary
         (E_cap of the energy-derived capillary force; zero otherwise), both from the latest
-        rate evaluation, total = kinetic + internal + core + capillary, thermostat_work
+        rate evaluation (with Verlet at the current positions; with RK4 at its last stage's),
+        total = kinetic + internal + core + capillary, thermostat_work
         (energy added so far) and mean_temperature (mass-weighted, from the latest rate
         evaluation)."""
         if self._speed2 is None:

@@ -39,9 +39,10 @@ class Physics:
             RKL2 around each step; see `warpvdw.engine.terms.conduction`).
         capillary_form: with M > 0, ``"tensor"`` (default; the paper's capillary tensor of
             eq. 3, `warpvdw.engine.terms.capillary`) or ``"energy"`` (the force of the
-            capillary energy sum_i m_i M |grad rhobar_i|^2 / (2 rhobar_i), which leaves the
-            coexisting bulk densities where M = 0 puts them;
-            `warpvdw.engine.terms.capillary_energy`).
+            capillary energy sum_i m_i M |grad rhobar_i|^2 / (2 rhobar_i), which in the
+            continuum limit leaves the coexisting bulk densities where M = 0 puts them;
+            `warpvdw.engine.terms.capillary_energy`). It picks the default switch
+            (`Effects.from_physics`); an explicit `Effects` wins.
     """
 
     dim: int = 2

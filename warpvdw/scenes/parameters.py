@@ -49,7 +49,7 @@ class SceneParameters:
 
     Attributes:
         temperature: target temperature T of the thermostat (> 0).
-        M: gradient coefficient of the capillary tensor (>= 0).
+        M: gradient coefficient of the capillary term (>= 0; tensor or energy: capillary_form).
         n_particles: particles per replica, or "auto": a quench takes QUENCH_PARTICLES; a
             slab, droplet or bubble is sized so that both phases hold a bulk plateau at the
             hottest temperature below T_c it runs at (`resolve_geometry`).

@@ -20,8 +20,13 @@ class NumpyReplica:
     #: the switches it implements; a batch with any other term on is refused
     SUPPORTED = ("cohesion", "capillary", "viscosity", "conduction", "thermostat")
 
+    @classmethod
+    def unsupported(cls, effects) -> list[str]:
+        """The switches on in ``effects`` that the baseline does not implement."""
+        return [k for k, on in effects.as_dict().items() if on and k not in cls.SUPPORTED]
+
     def __init__(self, x, v, u, m, box, physics, effects, target_temperature=1.0, M=0.0):
-        extra = [k for k, on in effects.as_dict().items() if on and k not in self.SUPPORTED]
+        extra = self.unsupported(effects)
         if extra:
             raise ValueError(f"effects: {extra} not in the NumPy baseline; allowed: "
                              f"{list(self.SUPPORTED)}")

@@ -251,7 +251,8 @@ def main(argv=None) -> int:
                         if (args.baseline and integ == "verlet" and mode == args.neighbour_modes[0]
                                 and listed == args.neighbour_lists[0]
                                 and every == args.cell_orders[0]
-                                and prec == args.precisions[0] and R * N <= args.baseline_max_particles):
+                                and prec == args.precisions[0] and R * N <= args.baseline_max_particles
+                                and not NumpyReplica.unsupported(batch.effects)):
                             base_sec = time_baseline(batch, steps=2)
                             rows.append(dict(row, integrator="verlet", precision="float64",
                                              neighbour_mode="numpy+cKDTree",
