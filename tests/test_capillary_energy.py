@@ -2,7 +2,8 @@
 `warpvdw.engine.terms.capillary_energy`): minus the gradient of
 E_cap = sum_i m_i M |g_i|^2 / (2 rhobar_i), with periodic wrap-around, in the reference (by
 finite differences of E_cap itself), in the kernels (against the reference), in the virial
-(against the strain derivative of E_cap) and over a trajectory (E with E_cap is conserved)."""
+(against the strain derivative of E_cap), over a trajectory (E with E_cap is conserved) and in a
+slab's tension."""
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from warpvdw import Batch, Effects, Physics
 from warpvdw.engine.virial import particle_virials
 from warpvdw.problems import ConfigError
 from warpvdw.scenes.parameters import SceneParameters, needed_effects
+from warpvdw.scenes.runner import run_scene
 
 M = 1.5
 
@@ -155,3 +157,16 @@ def test_capillary_form_selects_the_term_and_bad_values_are_refused():
         SceneParameters(M=1.0, n_particles=400, effects={"capillary_energy": True})
     with pytest.raises(ValueError, match="capillary_energy excludes capillary"):
         Effects(capillary=True, capillary_energy=True)
+
+
+def test_slab_with_the_energy_form_has_a_virial_tension_and_no_field_tension():
+    """A tiny slab through run_scene: the pair virial (which carries the capillary energy's
+    force) gives a positive tension, the stress-field estimate is NaN (the energy form has no
+    capillary stress field) instead of the cohesion-only number the field would give."""
+    params = SceneParameters(n_particles=200, box=(28.0, 11.0), mean_density=0.6, M=1.0,
+                             capillary_form="energy", steps=60, sample_every=20,
+                             equilibration_steps=0, histogram_bins=40)
+    ds = run_scene("slab", params, n_replicas=1, device="cpu")
+    assert "capillary_energy" in ds.attrs["effects"]
+    assert np.all(ds.surface_tension > 0)
+    assert np.all(np.isnan(ds.surface_tension_field))

@@ -103,8 +103,10 @@ PHYSICS = [
     Physics(h=2.5, H=5.0, eta=0.1, adaptive_h=True, h_max_factor=1.5),
     Physics(h=2.5, H=5.0, eta=0.1, conductivity=2.0, conduction_scheme="sts", adaptive_h=True,
             h_max_factor=1.5),
+    Physics(h=2.5, H=5.0, conductivity=2.0, capillary_form="energy"),
 ]
-PHYSICS_IDS = ["verlet", "split conduction", "adke", "adke and split conduction"]
+PHYSICS_IDS = ["verlet", "split conduction", "adke", "adke and split conduction",
+               "capillary energy"]
 
 
 def _assert_same_run(plain, other):

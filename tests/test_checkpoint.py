@@ -27,7 +27,8 @@ def _snapshot(batch):
     s = batch.state()
     e = batch.energies()
     out = {k: s[k] for k in ("positions", "velocities", "internal_energy", "density", "temperature")}
-    out.update(thermostat_work=e["thermostat_work"], status=batch.status.numpy(),
+    out.update(thermostat_work=e["thermostat_work"], capillary=e["capillary"],
+               status=batch.status.numpy(),
                failed_step=batch.failed_step.numpy(), dvdt=batch.dvdt.numpy(), dudt=batch.dudt.numpy())
     out.update(step_count=np.array(batch.step_count), time=np.array(batch.time),
                device_step_counter=batch._step_counter.numpy())
@@ -39,13 +40,16 @@ def _assert_identical(a, b):
         assert np.array_equal(a[key], b[key], equal_nan=True), key
 
 
+@pytest.mark.parametrize("physics", [PHYSICS, PHYSICS.replace(capillary_form="energy")],
+                         ids=["tensor", "capillary energy"])
 @pytest.mark.parametrize("integrator", ["verlet", "rk4"])
-def test_checkpoint_continues_bit_for_bit(tmp_path, integrator):
+def test_checkpoint_continues_bit_for_bit(tmp_path, integrator, physics):
     n = 12
-    straight = _batch(integrator)
+    straight = _batch(integrator, physics)
     straight.step(2 * n)
+    assert straight.effects.capillary_energy == (physics.capillary_form == "energy")
 
-    first = _batch(integrator)
+    first = _batch(integrator, physics)
     first.step(n)
     path = save_checkpoint(first, tmp_path / "run" / "ckpt.npz")
     assert path.exists() and not [p for p in path.parent.iterdir() if p.name != "ckpt.npz"]

@@ -150,7 +150,7 @@ class Effects:
 
     @property
     def tensor_stress(self) -> bool:
-        """Whether the pressure tensors are anisotropic (need the gradient pass)."""
+        """Whether the pressure tensors are anisotropic (tensor stresses; the gradient pass)."""
         return self.capillary or self.viscosity
 
     @property
