@@ -111,11 +111,12 @@ def capillary_energy(slab: Slab, n: np.ndarray, M: float) -> float:
     return float(np.sum(n * M * f["g"] ** 2 / (2 * f["rhobar"])) * slab.dx)
 
 
-def capillary_potential(slab: Slab, n: np.ndarray, M: float) -> np.ndarray:
+def capillary_potential(slab: Slab, n: np.ndarray, M: float, f: dict | None = None) -> np.ndarray:
     """mu_cap = dE_cap / dn(x) (N,), by the adjoints of the convolutions (W, F1 even, K odd:
-    int f (K * h) = -int h (K * f)); with q rhobar = n, g = rhobar (K * q) - K * n."""
+    int f (K * h) = -int h (K * f)); with q rhobar = n, g = rhobar (K * q) - K * n. ``f``:
+    `fields` of n, when the caller has them."""
     WH, _, KH = slab.spectra["H"]
-    f = fields(slab, n, M)
+    f = f if f is not None else fields(slab, n, M)
     rhobar, g = f["rhobar"], f["g"]
     q = n / rhobar
     A = M * n * g / rhobar                                  # dE / dg
@@ -141,7 +142,7 @@ def acceleration(slab: Slab, n: np.ndarray, T: float, M: float, capillary: str =
         phi = P / d ** 2
         acc += phi * slab.conv(K, n) + slab.conv(K, n * phi)
     if M and capillary == "variational":
-        acc -= slab.derivative(capillary_potential(slab, n, M))
+        acc -= slab.derivative(capillary_potential(slab, n, M, f))
     return acc
 
 
