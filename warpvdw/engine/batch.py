@@ -28,7 +28,7 @@ from warpvdw.engine.health import health_kernel
 from warpvdw.engine.integrators import INTEGRATORS, make_integrator
 from warpvdw.engine.neighbour_list import NeighbourList, list_capacity
 from warpvdw.engine.neighbours import NeighbourGrid, default_mode
-from warpvdw.engine.passes import STATUS_REASONS, make_rate_kernels
+from warpvdw.engine.passes import RATE_FIELDS, STATUS_REASONS, make_rate_kernels
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.reductions import ReplicaSum
 from warpvdw.engine.terms.conduction import rkl2_stages
@@ -37,12 +37,8 @@ from warpvdw.engine.timestep import conduction_rate_bound
 
 PRECISIONS = {"float32": wp.float32, "float64": wp.float64}
 #: the per-particle arrays a cell-order sort permutes: the state, each particle's original
-#: index, and the fields of the latest rate evaluation that a step may read before it
-#: evaluates them again (a field of an effect that is off has length 1 and is left alone)
-PARTICLE_ARRAYS = ("x", "v", "u", "mass", "particle_id", "rho", "rhobar", "temperature",
-                   "sound_speed", "stress_h", "stress_H", "velocity_gradient", "grad_rhobar",
-                   "lap_rhobar", "capillary_energy", "capillary_potential", "core_energy", "hs",
-                   "dvdt", "dudt")
+#: index and the rate fields (one of length 1 is left alone)
+PARTICLE_ARRAYS = ("x", "v", "u", "mass", "particle_id") + RATE_FIELDS
 _INT_MAX = np.iinfo(np.int32).max
 
 

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from warpvdw.engine.batch import Batch
+from warpvdw.engine.batch import PARTICLE_ARRAYS, Batch
 from warpvdw.engine.device import resolve_device
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.io import atomic_path
@@ -42,12 +42,9 @@ FORMAT = "warpvdw-checkpoint"
 VERSION = 1
 
 # Device arrays saved and restored (attribute names of Batch); absent ones are skipped.
-BATCH_ARRAYS = (
-    "x", "v", "u", "mass", "status", "failed_step", "_pending", "thermostat_work", "_target",
-    "_M", "_total_mass", "rho", "rhobar", "temperature", "sound_speed", "stress_h", "stress_H",
-    "velocity_gradient", "grad_rhobar", "lap_rhobar", "capillary_energy", "capillary_potential",
-    "core_energy", "hs", "_log_pilot",
-    "_log_mean", "dvdt", "dudt", "particle_id",
+BATCH_ARRAYS = PARTICLE_ARRAYS + (
+    "status", "failed_step", "_pending", "thermostat_work", "_target", "_M", "_total_mass",
+    "_log_pilot", "_log_mean",
 )
 
 

@@ -50,6 +50,13 @@ STATUS_SPEED = 1
 STATUS_NEGATIVE_TEMPERATURE = 2
 STATUS_CLOSE_PACKING = 3
 STATUS_NOT_FINITE = 4
+#: the per-particle fields (Batch attributes) the passes write at a rate evaluation that a step
+#: (or `Batch.energies`) may read before it evaluates them again; a field of an effect that is
+#: off has length 1
+RATE_FIELDS = ("rho", "rhobar", "temperature", "sound_speed", "stress_h", "stress_H",
+               "velocity_gradient", "grad_rhobar", "lap_rhobar", "capillary_energy",
+               "capillary_potential", "core_energy", "hs", "dvdt", "dudt")
+
 STATUS_REASONS = {
     STATUS_OK: "ok",
     STATUS_SPEED: "velocity blow-up (speed above speed_limit)",

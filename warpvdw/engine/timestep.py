@@ -82,6 +82,7 @@ import numpy as np
 
 from warpvdw.engine.kernels import lucy
 from warpvdw.engine.neighbours import periodic_functions, search_functions
+from warpvdw.engine.passes import RATE_FIELDS
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.terms import TERMS, StepState
 from warpvdw.engine.terms.conduction import rate_bound, rkl2_stages
@@ -327,10 +328,7 @@ def measure_state(batch) -> dict:
     import warp as wp
 
     integ = batch.integrator
-    names = ("dvdt", "dudt", "rho", "rhobar", "temperature", "sound_speed", "core_energy",
-             "hs", "stress_h", "stress_H", "velocity_gradient", "grad_rhobar", "lap_rhobar",
-             "capillary_energy", "capillary_potential",
-             "_log_pilot", "_log_mean")
+    names = RATE_FIELDS + ("_log_pilot", "_log_mean")
     saved = {n: wp.clone(getattr(batch, n)) for n in names}
     valid = bool(getattr(integ, "rates_valid", False))
     try:
