@@ -16,8 +16,9 @@
 # the discrete capillary term's own (benchmarks/coexistence/mean_field.py gives it in the
 # continuum limit), so read coexistence densities at M = 0 (docs/phase_diagram.md).
 # `--set scene.capillary_form=energy` uses the force of the capillary energy instead (at
-# T = 0.9 on a CPU: vapour +0.5 % at M = 1 against the tensor's -2.7 %); not yet run on
-# this grid on a GPU, so its time here is not measured.
+# T = 0.9 on a CPU: vapour +0.5 % at M = 1 against the tensor's -2.7 %; at 1.0 -0.35 %
+# against -1.35 %, both at m = 0.25); not yet run on this grid on a GPU, so its time here is
+# not measured.
 # The lower vapour needs lighter particles: benchmarks/coexistence/vapour_0.7_k5.yaml
 # (m = 0.125) resolves it at T = 0.7 and 0.75. T = 1.15 needs a box 2.3x larger
 # (benchmarks/coexistence/phase_diagram_k05.yaml ran it at conductivity 0.5).
