@@ -46,8 +46,14 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--bisections", type=int, default=7)
     args = ap.parse_args()
+    for name in ("steps", "bisections"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name}: got {getattr(args, name)}; allowed: an integer >= 1")
     for form in args.forms:
-        recommended = time_step_for_batch(make_batch(form, args.eta, args.M)).dt
+        try:
+            recommended = time_step_for_batch(make_batch(form, args.eta, args.M)).dt
+        except ValueError as exc:      # the scene's own check of eta and M, one line
+            ap.error(" ".join(str(exc).split()))
         lo, hi = 0.02, 1.0
         for _ in range(args.bisections):
             mid = (lo * hi) ** 0.5

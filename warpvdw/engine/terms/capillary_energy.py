@@ -21,9 +21,10 @@ work on u. In a uniform fluid g = 0, so e, A and phi vanish: in the continuum li
 equation of state, and with it the coexistence of M = 0, is left alone, where the paper's
 tensor moves the vapour (docs/phase_diagram.md; the particles, whose g_i is not zero in a
 disordered bulk, keep a shift that shrinks with their mass). Under ADKE the pairs use H_ij at
-fixed h_i (no grad-h terms, as the other terms). Its time-step limit is the tensor's: the energy form's capillary wave
-omega^2 = M rho k^4 W^_H(k)^4 peaks at KAPPA_GRAD2 sqrt(M rho) / H^2, below the tensor's
-KAPPA_CAP sqrt(M rho) / H^2 (3.99 against 6.36 in 2D), so the tensor's limit is safe for it.
+fixed h_i (no grad-h terms, as the other terms). Its time-step limit is the tensor's: the
+energy form's capillary wave omega^2 = M rho k^4 W^_H(k)^4 peaks at
+KAPPA_GRAD2 sqrt(M rho) / H^2, below the tensor's KAPPA_CAP sqrt(M rho) / H^2 (3.99 against
+6.36 in 2D), so the tensor's limit is safe for it.
 """
 
 import functools
