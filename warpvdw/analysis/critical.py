@@ -26,7 +26,9 @@ A fit is refused (``success`` False, ``message`` says why, the numbers NaN) when
   F(dof, n - 1) (n the fewest replicas behind a point, at least 3), not with chi^2/dof: with
   6 replicas a chi^2/dof of 25 is refused, with 16 one of 5;
 - it is unstable: dropping any one temperature moves T_c by more than MAX_SHIFT_SIGMA of its
-  own error (a T_c that the data's own trend does not support).
+  own error (a T_c that the data's own trend does not support);
+- it pools several M (``M=None``) while M moves a bulk density beyond its errors, family-wise
+  over the table (`warpvdw.analysis.shift_with_M`): the pooled points are then not one curve.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ import xarray as xr
 from scipy.optimize import curve_fit
 from scipy.stats import f as f_dist
 
+from warpvdw.analysis.shift_with_M import PHASES, beyond_errors, shift_with_M
 from warpvdw.eos import VanDerWaals
 
 __all__ = ["CriticalPointFit", "estimate_critical_point", "critical_point_fits", "FORMS"]
@@ -231,7 +234,9 @@ def estimate_critical_point(table: xr.Dataset, M: float | None = None, *, form: 
         table: `warpvdw.analysis.coexistence_table` output (dims temperature, M) with
             ``diameter``, ``order_parameter``, their ``_err`` and ``n_both``.
         M: the gradient coefficient to fit (nearest in the table); None pools every M (each
-            (T, M) point one datum: valid when M does not move the bulk densities).
+            (T, M) point one datum: valid only when M does not move the bulk densities, so
+            refused where `warpvdw.analysis.shift_with_M` finds that it does, when the table
+            has the densities and their counts).
         form: "corrected" or "leading" (see the module docstring).
         beta, fit_beta: the exponent, fixed (mean field 1/2) unless fitted in (0.05, 1.5).
         T_min, T_max: restrict the temperatures used.
@@ -249,6 +254,15 @@ def estimate_critical_point(table: xr.Dataset, M: float | None = None, *, form: 
                            parameter_names=names)
     temps = np.unique(T)
     res.n_temperatures, res.n_points = len(temps), len(T)
+    if M is None and all(v in table for name, n, _ in PHASES for v in (name, name + "_err", n)):
+        moved = beyond_errors(shift_with_M(table), family_wise=True)
+        if moved:
+            where = "; ".join(f"M = {m:g} the {phase} at T = {', '.join(f'{t:g}' for t in ts)}"
+                              for m, phase, ts in moved)
+            res.message = (f"refused: pooling the M assumes M leaves the bulk densities alone, "
+                           f"but it moves them beyond their errors, family-wise ({where}; "
+                           "shift_with_M.csv): read each M's own fit")
+            return res
     need = min_temperatures if min_temperatures is not None else len(names) // 2 + 2
     if len(temps) < need:
         listed = ", ".join(f"{t:g}" for t in temps) or "none"

@@ -13,6 +13,13 @@ import xarray as xr
 from warpvdw import units as U
 from warpvdw.analysis import figures as F
 from warpvdw.analysis.critical import CriticalPointFit, critical_point_fits
+from warpvdw.analysis.shift_with_M import (
+                                           MIN_REPLICAS,
+                                           PHASES,
+                                           SIGNIFICANCE,
+                                           beyond_errors,
+                                           shift_with_M,
+)
 from warpvdw.analysis.tables import (
     PROVENANCE_ATTRS,
     _coexistence_lazy,
@@ -108,6 +115,8 @@ def analyze(ds: xr.Dataset, out_dir: str | os.PathLike, *, fit_beta: bool = Fals
     - ``interface.csv`` and ``interface_fit.csv`` (slab scenes only): :func:`interface_table`
       and its per-temperature power-law fit.
     - ``thermal.csv``: :func:`thermal_summary` (if time series are present).
+    - ``shift_with_M.csv`` (several M only): `warpvdw.analysis.shift_with_M`, whether M moves
+      the bulk densities beyond their errors.
     - ``derived.nc``: all of the above plus the replica-mean histograms and their peaks, the
       critical point fits as attributes.
     - ``phase_diagram.png``, ``density_histograms.png``, ``interface_width.png``,
@@ -128,7 +137,7 @@ def analyze(ds: xr.Dataset, out_dir: str | os.PathLike, *, fit_beta: bool = Fals
     # the summary (printed by `warpvdw analyze`) and the report
     sp = os.path.join(out_dir, "summary.txt")
     with open(sp, "w", encoding="utf-8") as fh:
-        fh.write("\n".join(summary_lines(products.table, products.fits)) + "\n")
+        fh.write("\n".join(summary_lines(products.table, products.fits, products.shifts)) + "\n")
     paths["summary_txt"] = sp
     rp = os.path.join(out_dir, "report.md")
     with open(rp, "w", encoding="utf-8") as fh:
@@ -141,7 +150,8 @@ def analyze(ds: xr.Dataset, out_dir: str | os.PathLike, *, fit_beta: bool = Fals
 class _Products:
     """The small computed products of one pass over a sweep: the coexistence table, the
     replica-mean histograms, the interface and thermal tables (None where the sweep has no
-    such variables), the critical-point fits and the one drawn or refused on the figure."""
+    such variables), the critical-point fits, the one drawn or refused on the figure, and the
+    shift of the bulk densities with M (None for one M)."""
 
     table: xr.Dataset
     hist: xr.Dataset | None
@@ -149,6 +159,7 @@ class _Products:
     therm: xr.Dataset | None
     fits: list
     main_fit: object
+    shifts: xr.Dataset | None = None
 
 
 def _reduce(ds: xr.Dataset, tail_fraction: float, T_min, fit_beta: bool) -> _Products:
@@ -163,7 +174,7 @@ def _reduce(ds: xr.Dataset, tail_fraction: float, T_min, fit_beta: bool) -> _Pro
     fits = critical_point_fits(table, T_min=T_min)
     if fit_beta:
         fits += critical_point_fits(table, T_min=T_min, fit_beta=True)
-    return _Products(table, hist, itab, therm, fits, _main_fit(fits))
+    return _Products(table, hist, itab, therm, fits, _main_fit(fits), shift_with_M(table))
 
 
 def _main_fit(fits: list):
@@ -243,6 +254,8 @@ def _write_tables(p: _Products, out_dir: str, paths: dict) -> None:
         paths["interface_fit_csv"] = fp
     if p.therm is not None:
         paths["thermal_csv"] = _to_csv(p.therm, os.path.join(out_dir, "thermal.csv"))
+    if p.shifts is not None:
+        paths["shift_with_M_csv"] = _to_csv(p.shifts, os.path.join(out_dir, "shift_with_M.csv"))
 
 
 def _write_derived(p: _Products, attrs: dict, out_dir: str, paths: dict) -> None:
@@ -257,6 +270,8 @@ def _write_derived(p: _Products, attrs: dict, out_dir: str, paths: dict) -> None
         parts.append(itab)
     if p.therm is not None:
         parts.append(p.therm)
+    if p.shifts is not None:
+        parts.append(p.shifts)
     derived = xr.merge(parts, combine_attrs="drop_conflicts", compat="override")
     derived.attrs = {k: attrs[k] for k in PROVENANCE_ATTRS if k in attrs}
     derived.attrs.update(title="warpvdw sweep analysis: derived quantities",
@@ -273,6 +288,9 @@ def _write_derived(p: _Products, attrs: dict, out_dir: str, paths: dict) -> None
         for k, v in p.itab.attrs.items():
             if k.startswith("width_exponent"):
                 derived.attrs[k] = v
+    if p.shifts is not None:
+        for k, v in p.shifts.attrs.items():
+            derived.attrs[f"shift_with_M_{k}"] = v
     _sanitize_attrs(derived)
     nc = os.path.join(out_dir, "derived.nc")
     write_dataset_atomic(derived, nc)
@@ -314,9 +332,10 @@ def _verdict_counts(table: xr.Dataset, T, M) -> tuple[str, str]:
     return text(liquid), text(vapour)
 
 
-def summary_lines(table: xr.Dataset, fits) -> list[str]:
-    """What a sweep gave, in a few lines: trusted points, what was not resolved, the critical
-    point or why it was refused."""
+def summary_lines(table: xr.Dataset, fits, shifts: xr.Dataset | None = None) -> list[str]:
+    """What a sweep gave, in a few lines: trusted points, what was not resolved, whether M
+    moves the bulk densities (``shifts``, `shift_with_M`), the critical point or why it was
+    refused."""
     n_pts = table.sizes["temperature"] * table.sizes["M"]
     liquid = int((table["n_ok"] > 0).sum())
     vapour = int((table["n_vapour_resolved"] > 0).sum())
@@ -329,6 +348,7 @@ def summary_lines(table: xr.Dataset, fits) -> list[str]:
     for st in STATUS_VALUES:
         if st != "ok" and "n_" + st in table and int(table["n_" + st].sum()):
             lines.append(f"{int(table['n_' + st].sum())} replicas {st}")
+    lines += _shift_summary(shifts)
     for f in fits:
         if f.beta_free:
             continue
@@ -342,6 +362,44 @@ def summary_lines(table: xr.Dataset, fits) -> list[str]:
     return lines
 
 
+def _shift_summary(shifts: xr.Dataset | None) -> list[str]:
+    """One line per M against the reference, e.g. 'M = 1 against M = 0 (Welch p < 0.05): the
+    liquid beyond its errors at 3 of 10 tested T; the vapour beyond its errors at 1 of 4
+    tested T, untested at 2 (< 2 replicas)'."""
+    if shifts is None:
+        return []
+    ref = float(shifts.attrs["reference_M"])
+    lines = []
+    for M in shifts["M"].values:
+        if float(M) == ref:
+            continue
+        parts = []
+        for name, _, phase in PHASES:
+            v = shifts[name + "_shift_verdict"].sel(M=M).values
+            n = {k: int((v == k).sum()) for k in ("beyond_errors", "within_errors",
+                                                   "too_few_replicas")}
+            tested, untested = n["beyond_errors"] + n["within_errors"], n["too_few_replicas"]
+            if tested:
+                text = f"the {phase} beyond its errors at {n['beyond_errors']} of {tested} tested T"
+                if untested:
+                    text += f", untested at {untested} (< {MIN_REPLICAS} replicas)"
+            elif untested:
+                text = f"the {phase} untested (< {MIN_REPLICAS} replicas at {untested} T)"
+            else:
+                text = f"the {phase} resolved at both M at no T"
+            parts.append(text)
+        lines.append(f"M = {float(M):g} against M = {ref:g} (Welch p < {SIGNIFICANCE:g}): "
+                     + "; ".join(parts))
+    k = sum(int(np.isfinite(shifts[name + "_shift_p_value"]).sum()) for name, _, _ in PHASES)
+    if k:
+        moved = beyond_errors(shifts, family_wise=True)
+        found = "; ".join(f"M = {m:g} moves the {phase} at T = {', '.join(f'{t:g}' for t in ts)}"
+                          for m, phase, ts in moved) or "no shift beyond its errors"
+        lines.append(f"family-wise over the {k} tested points (Bonferroni, p < "
+                     f"{SIGNIFICANCE:g} / {k}): {found}")
+    return lines
+
+
 def _report(ds, p: "_Products", figs: dict, paths: dict, out_dir: str) -> str:
     """report.md: the provenance, the summary, and one section per product."""
     L: list[str] = []
@@ -352,11 +410,12 @@ def _report(ds, p: "_Products", figs: dict, paths: dict, out_dir: str) -> str:
     dims = ", ".join(f"{k} = {v}" for k, v in ds.sizes.items())
     L.append(f"\nDimensions: {dims}.\n")
     L.append("## Summary\n")
-    L += [f"- {line}" for line in summary_lines(p.table, p.fits)]
+    L += [f"- {line}" for line in summary_lines(p.table, p.fits, p.shifts)]
     L.append("")
 
     L += _report_verdicts(p.table)
     L += _report_coexistence(p.table, figs)
+    L += _report_shift_with_M(p.shifts)
     L += _report_critical(p.fits)
     L += _report_histograms(figs)
     L += _report_interface(p.itab, figs)
@@ -415,6 +474,38 @@ def _report_coexistence(table, figs) -> list[str]:
                  f"counts from {VAPOUR_RESOLUTION * float(table['density_floor']):.4g} up.\n")
     if "phase_diagram" in figs:
         L.append("![phase diagram](phase_diagram.png)\n")
+    return L
+
+
+def _report_shift_with_M(shifts) -> list[str]:
+    """The shift of each bulk density with M against the reference M, and its verdict."""
+    if shifts is None:
+        return []
+    ref = float(shifts.attrs["reference_M"])
+    L = ["## Does M move the bulk densities?\n",
+         f"Each M's mean against M = {ref:g} at the same T, in % of the latter, ± the combined "
+         f"quoted error; `beyond_errors` where Welch's two-sided p < {SIGNIFICANCE:g}, "
+         f"`too_few_replicas` where either side has < {MIN_REPLICAS} replicas with the phase "
+         "resolved (no replica error to test against), `not_resolved` where either is not a "
+         "result ([shift_with_M.csv](shift_with_M.csv); `warpvdw.analysis.shift_with_M`). "
+         f"Each row is its own test: of k rows about {SIGNIFICANCE:g} k are beyond by chance "
+         "when M moves nothing; the summary's family-wise line (Bonferroni) is the statement "
+         "about the table, and the one the pooled critical-point fit is refused on.\n"]
+    rows = []
+    for T in shifts["temperature"].values:
+        for M in shifts["M"].values:
+            if float(M) == ref:
+                continue
+            r = shifts.sel(temperature=T, M=M)
+            row = [_fmt(T), _fmt(M)]
+            for name, _, _ in PHASES:
+                row += [_fmt(100 * r[name + "_shift_rel"], 100 * r[name + "_shift_rel_err"], 2),
+                        _fmt(r[name + "_shift_p_value"], digits=2),
+                        str(r[name + "_shift_verdict"].values)]
+            rows.append(row)
+    L.append(_md_table(["T", "M", "liquid shift %", "p", "liquid", "vapour shift %", "p",
+                        "vapour"], rows))
+    L.append("")
     return L
 
 

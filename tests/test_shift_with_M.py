@@ -1,0 +1,121 @@
+"""warpvdw.analysis.shift_with_M: whether M moves the bulk densities beyond their errors, and
+the pooled critical-point fit refused where it does."""
+
+import numpy as np
+import pytest
+import xarray as xr
+from scipy.stats import ttest_ind_from_stats
+
+from warpvdw.analysis import coexistence_table, critical_point_fits
+from warpvdw.analysis.shift_with_M import SIGNIFICANCE, beyond_errors, shift_with_M
+from warpvdw.eos import VanDerWaals
+
+T3 = [0.8, 0.9, 1.0]
+
+
+def table(liquid, gas, err=0.001, n_liquid=4, n_gas=4, T=T3, Ms=(0.0, 1.0)):
+    """A coexistence table with the columns shift_with_M reads: arrays (T, M) or scalars."""
+    def col(v):
+        return xr.DataArray(np.broadcast_to(np.asarray(v, float), (len(T), len(Ms))).copy(),
+                            dims=("temperature", "M"), coords={"temperature": T, "M": list(Ms)})
+
+    return xr.Dataset(dict(rho_liquid=col(liquid), rho_liquid_err=col(err), n_ok=col(n_liquid),
+                           rho_gas=col(gas), rho_gas_err=col(err),
+                           n_vapour_resolved=col(n_gas)))
+
+
+def test_p_value_is_welchs_test_of_the_two_means():
+    """Against scipy's Welch test from the summary statistics (std = se sqrt(n))."""
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        means = 1.0 + 0.01 * rng.standard_normal(2)
+        se = 0.002 + 0.004 * rng.random(2)
+        n = rng.integers(2, 9, 2)
+        t = table([[means[0], means[1]]] * 3, 0.2, err=[[se[0], se[1]]] * 3,
+                  n_liquid=[[n[0], n[1]]] * 3)
+        s = shift_with_M(t).sel(M=1.0, temperature=0.9)
+        ref = ttest_ind_from_stats(means[1], se[1] * np.sqrt(n[1]), n[1],
+                                   means[0], se[0] * np.sqrt(n[0]), n[0], equal_var=False)
+        assert float(s.rho_liquid_shift_p_value) == pytest.approx(ref.pvalue, rel=1e-9)
+        assert float(s.rho_liquid_shift) == pytest.approx(means[1] - means[0], rel=1e-12)
+        assert float(s.rho_liquid_shift_err) == pytest.approx(np.hypot(*se), rel=1e-12)
+
+
+def test_verdicts_say_why_a_shift_is_or_is_not_tested():
+    liquid = [[1.40, 1.41], [1.30, 1.3003], [1.20, 1.20]]     # 10 errors, 0.3, 0
+    gas = [[np.nan, 0.10], [0.12, 0.12], [0.20, 0.19]]
+    t = table(liquid, gas, n_liquid=[[4, 4], [4, 4], [1, 4]], n_gas=[[0, 4], [4, 4], [4, 4]])
+    s = shift_with_M(t)
+    v = {ph: list(s[f"rho_{ph}_shift_verdict"].sel(M=1.0).values) for ph in ("liquid", "gas")}
+    assert v["liquid"] == ["beyond_errors", "within_errors", "too_few_replicas"]
+    assert v["gas"] == ["not_resolved", "within_errors", "beyond_errors"]
+    assert set(s["rho_liquid_shift_verdict"].sel(M=0.0).values) == {"reference"}
+    # one replica: the shift is a measured difference, but untested
+    one = s.sel(M=1.0, temperature=1.0)
+    assert float(one.rho_liquid_shift) == 0.0 and np.isnan(float(one.rho_liquid_shift_p_value))
+    assert np.isnan(float(s.sel(M=1.0, temperature=0.8).rho_gas_shift))
+    assert float(s.sel(M=1.0, temperature=1.0).rho_gas_shift_rel) == pytest.approx(-0.05)
+    assert np.all(np.isnan(s["rho_liquid_shift"].sel(M=0.0)))
+    assert beyond_errors(s) == [(1.0, "liquid", [0.8]), (1.0, "vapour", [1.0])]
+    assert shift_with_M(t.isel(M=[0])) is None
+
+
+def test_family_wise_needs_bonferronis_level():
+    """A shift at p ~ 0.01 is beyond point by point but not over 6 tests (0.05 / 6 = 0.0083)."""
+    # Welch with n = 4 each and equal errors: nu = 6; t = 3.71 gives p ~ 0.01
+    liquid = [[1.4, 1.4 + 3.71 * np.hypot(0.001, 0.001)], [1.3, 1.3], [1.2, 1.2]]
+    s = shift_with_M(table(liquid, [[0.1, 0.1]] * 3))
+    p = float(s.sel(M=1.0, temperature=0.8).rho_liquid_shift_p_value)
+    assert SIGNIFICANCE / 6 < p < SIGNIFICANCE
+    assert beyond_errors(s) == [(1.0, "liquid", [0.8])]
+    assert beyond_errors(s, family_wise=True) == []
+
+
+def _sweep(shift_liquid, n_rep=6, noise=0.006, seed=4):
+    """A synthetic sweep over the exact binodal at M = 0 and 1, the liquid at M = 1 moved."""
+    T = np.linspace(0.5, 1.15, 11)
+    c = VanDerWaals().coexistence(T)
+    rng = np.random.default_rng(seed)
+    shape = (len(T), 2, n_rep)
+    rl = c.rho_liquid[:, None, None] + noise * rng.standard_normal(shape)
+    rl[:, 1] += shift_liquid
+    rg = c.rho_gas[:, None, None] + noise * rng.standard_normal(shape)
+    dims = ("temperature", "M", "replica")
+    ok = np.full(shape, "ok")
+    return xr.Dataset({"rho_liquid": (dims, rl), "rho_gas": (dims, rg),
+                       "rho_liquid_err": (dims, np.full(shape, noise / 3)),
+                       "rho_gas_err": (dims, np.full(shape, noise / 3)),
+                       "status": (dims, ok), "vapour_status": (dims, ok)},
+                      coords={"temperature": T, "M": [0.0, 1.0], "replica": np.arange(n_rep)})
+
+
+def test_pooled_critical_fit_is_refused_where_M_moves_the_liquid():
+    """Same law at both M: the pooled fit stands. The liquid at M = 1 moved by 0.03 (~8 of its
+    errors): each M's own fit stands, the pooled one is refused, naming the phase and M."""
+    fits = critical_point_fits(coexistence_table(_sweep(0.0)))
+    assert [f.M for f in fits] == [0.0, 1.0, None] and all(f.success for f in fits), \
+        [f.message for f in fits]
+    fits = critical_point_fits(coexistence_table(_sweep(0.03)))
+    assert fits[0].success and fits[1].success
+    pooled = fits[2]
+    assert not pooled.success and np.isnan(pooled.T_c)
+    assert "pooling the M" in pooled.message and "M = 1 the liquid at T = 0.5, 0.565" in pooled.message
+    assert "vapour" not in pooled.message
+
+
+def test_analyze_writes_the_table_and_says_it_in_the_summary_and_report(tmp_path):
+    from warpvdw.analysis import analyze
+
+    paths = analyze(_sweep(0.03), tmp_path / "report", figures=False)
+    import pandas as pd
+
+    df = pd.read_csv(paths["shift_with_M_csv"]).set_index(["temperature", "M"])
+    assert set(df.loc[(slice(None), 1.0), "rho_liquid_shift_verdict"]) == {"beyond_errors"}
+    assert df.loc[(slice(None), 1.0), "rho_liquid_shift"].to_numpy() == pytest.approx(0.03, abs=0.01)
+    summary = open(paths["summary_txt"]).read()
+    assert "the liquid beyond its errors at 11 of 11 tested T" in summary
+    assert "family-wise over the 22 tested points" in summary and "M = 1 moves the liquid" in summary
+    assert "## Does M move the bulk densities?" in open(paths["report_md"]).read()
+    # one M: no table, no line
+    one = analyze(_sweep(0.0).isel(M=[0]), tmp_path / "one", figures=False)
+    assert "shift_with_M_csv" not in one and "against M" not in open(one["summary_txt"]).read()
