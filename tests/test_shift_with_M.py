@@ -41,6 +41,39 @@ def test_p_value_is_welchs_test_of_the_two_means():
         assert float(s.rho_liquid_shift_err) == pytest.approx(np.hypot(*se), rel=1e-12)
 
 
+def test_paired_p_value_is_scipys_related_samples_test():
+    """From a sweep dataset the replicas pair across M (same start): scipy's ttest_rel on the
+    pairs where both are results, while the replicas' own time errors are small."""
+    from scipy.stats import ttest_rel
+
+    ds = _sweep(0.002, n_rep=5, noise=0.004, seed=2)
+    ds["rho_liquid_err"][:] = 1e-6
+    ds["status"][2, 1, 4] = "unstable"          # replica 4 at T[2], M = 1: not a pair
+    s = shift_with_M(ds)
+    assert s.attrs["test"].startswith("paired")
+    for iT in (0, 2):
+        x0 = ds.rho_liquid.isel(temperature=iT, M=0).values
+        x1 = ds.rho_liquid.isel(temperature=iT, M=1).values
+        keep = ds.status.isel(temperature=iT, M=1).values == "ok"
+        ref = ttest_rel(x1[keep], x0[keep])
+        r = s.isel(temperature=iT).sel(M=1.0)
+        assert float(r.rho_liquid_shift) == pytest.approx(np.mean(x1[keep] - x0[keep]), rel=1e-12)
+        assert float(r.rho_liquid_shift_p_value) == pytest.approx(ref.pvalue, rel=1e-9)
+
+
+def test_pairing_sees_a_shift_that_a_spread_of_starts_hides():
+    """Each start moves both M alike by up to +-1 %; M moves the liquid by 0.1 %. The paired
+    test finds it at every T, the unpaired one (from the table) at none."""
+    ds = _sweep(0.0015, n_rep=4, noise=0.0002, seed=5)
+    start = 0.012 * np.random.default_rng(9).standard_normal(ds.sizes["replica"])
+    ds["rho_liquid"] = ds["rho_liquid"] + xr.DataArray(start, dims="replica")
+    paired = shift_with_M(ds)
+    unpaired = shift_with_M(coexistence_table(ds))
+    assert set(paired["rho_liquid_shift_verdict"].sel(M=1.0).values) == {"beyond_errors"}
+    assert set(unpaired["rho_liquid_shift_verdict"].sel(M=1.0).values) == {"within_errors"}
+    assert unpaired.attrs["test"].startswith("Welch")
+
+
 def test_verdicts_say_why_a_shift_is_or_is_not_tested():
     liquid = [[1.40, 1.41], [1.30, 1.3003], [1.20, 1.20]]     # 10 errors, 0.3, 0
     gas = [[np.nan, 0.10], [0.12, 0.12], [0.20, 0.19]]

@@ -227,7 +227,8 @@ def _fit(T, d, de, s, se, form: str, beta: float, fit_beta: bool):
 def estimate_critical_point(table: xr.Dataset, M: float | None = None, *, form: str = "corrected",
                             beta: float = 0.5, fit_beta: bool = False, T_min: float | None = None,
                             T_max: float | None = None, min_replicas: int = 1,
-                            min_temperatures: int | None = None) -> CriticalPointFit:
+                            min_temperatures: int | None = None,
+                            shifts: xr.Dataset | None = None) -> CriticalPointFit:
     """Fit (T_c, rho_c) to a coexistence table, or refuse with the reason (module docstring).
 
     Args:
@@ -242,6 +243,8 @@ def estimate_critical_point(table: xr.Dataset, M: float | None = None, *, form: 
         T_min, T_max: restrict the temperatures used.
         min_replicas: fewest replicas with both phases trusted for a (T, M) point to count.
         min_temperatures: fewest temperatures (default: two more than half the parameters).
+        shifts: with ``M=None``, `warpvdw.analysis.shift_with_M` of the sweep (the paired
+            test); default its unpaired test from ``table``.
     """
     if form not in FORMS:
         raise ValueError(f"form: got {form!r}; allowed: {FORMS}")
@@ -254,8 +257,11 @@ def estimate_critical_point(table: xr.Dataset, M: float | None = None, *, form: 
                            parameter_names=names)
     temps = np.unique(T)
     res.n_temperatures, res.n_points = len(temps), len(T)
-    if M is None and all(v in table for name, n, _ in PHASES for v in (name, name + "_err", n)):
-        moved = beyond_errors(shift_with_M(table), family_wise=True)
+    has_densities = all(v in table for name, n, _ in PHASES for v in (name, name + "_err", n))
+    if M is None and shifts is None and has_densities:
+        shifts = shift_with_M(table)
+    if M is None:
+        moved = beyond_errors(shifts, family_wise=True)
         if moved:
             where = "; ".join(f"M = {m:g} the {phase} at T = {', '.join(f'{t:g}' for t in ts)}"
                               for m, phase, ts in moved)

@@ -18,6 +18,7 @@ from warpvdw.analysis.shift_with_M import (
                                            PHASES,
                                            SIGNIFICANCE,
                                            beyond_errors,
+                                           paired_lazy,
                                            shift_with_M,
 )
 from warpvdw.analysis.tables import (
@@ -165,16 +166,17 @@ class _Products:
 def _reduce(ds: xr.Dataset, tail_fraction: float, T_min, fit_beta: bool) -> _Products:
     attrs = dict(ds.attrs)
     lazy = [_coexistence_lazy(ds), _histogram_lazy(ds) if "density_histogram" in ds else None,
-            _interface_lazy(ds), _thermal_lazy(ds, tail_fraction)]
-    table, hist, itab, therm = _compute(*lazy)      # one pass over a dask-backed sweep
+            _interface_lazy(ds), _thermal_lazy(ds, tail_fraction), paired_lazy(ds)]
+    table, hist, itab, therm, pairs = _compute(*lazy)   # one pass over a dask-backed sweep
     table = _finish_coexistence(table, attrs)
     hist = _finish_histogram(hist, ds) if hist is not None else None
     itab = _finish_interface(itab, attrs) if itab is not None else None
     therm = _finish_thermal(therm) if therm is not None else None
-    fits = critical_point_fits(table, T_min=T_min)
+    shifts = shift_with_M(ds, sums=pairs) if pairs is not None else None
+    fits = critical_point_fits(table, T_min=T_min, shifts=shifts)
     if fit_beta:
-        fits += critical_point_fits(table, T_min=T_min, fit_beta=True)
-    return _Products(table, hist, itab, therm, fits, _main_fit(fits), shift_with_M(table))
+        fits += critical_point_fits(table, T_min=T_min, fit_beta=True, shifts=shifts)
+    return _Products(table, hist, itab, therm, fits, _main_fit(fits), shifts)
 
 
 def _main_fit(fits: list):
@@ -363,7 +365,7 @@ def summary_lines(table: xr.Dataset, fits, shifts: xr.Dataset | None = None) -> 
 
 
 def _shift_summary(shifts: xr.Dataset | None) -> list[str]:
-    """One line per M against the reference, e.g. 'M = 1 against M = 0 (Welch p < 0.05): the
+    """One line per M against the reference, e.g. 'M = 1 against M = 0 (paired t ..., p < 0.05): the
     liquid beyond its errors at 3 of 10 tested T; the vapour beyond its errors at 1 of 4
     tested T, untested at 2 (< 2 replicas)'."""
     if shifts is None:
@@ -388,7 +390,8 @@ def _shift_summary(shifts: xr.Dataset | None) -> list[str]:
             else:
                 text = f"the {phase} resolved at both M at no T"
             parts.append(text)
-        lines.append(f"M = {float(M):g} against M = {ref:g} (Welch p < {SIGNIFICANCE:g}): "
+        lines.append(f"M = {float(M):g} against M = {ref:g} ({shifts.attrs['test']}, p < "
+                     f"{SIGNIFICANCE:g}): "
                      + "; ".join(parts))
     k = sum(int(np.isfinite(shifts[name + "_shift_p_value"]).sum()) for name, _, _ in PHASES)
     if k:
@@ -483,11 +486,12 @@ def _report_shift_with_M(shifts) -> list[str]:
         return []
     ref = float(shifts.attrs["reference_M"])
     L = ["## Does M move the bulk densities?\n",
-         f"Each M's mean against M = {ref:g} at the same T, in % of the latter, ± the combined "
-         f"quoted error; `beyond_errors` where Welch's two-sided p < {SIGNIFICANCE:g}, "
-         f"`too_few_replicas` where either side has < {MIN_REPLICAS} replicas with the phase "
-         "resolved (no replica error to test against), `not_resolved` where either is not a "
-         "result ([shift_with_M.csv](shift_with_M.csv); `warpvdw.analysis.shift_with_M`). "
+         f"Each M against M = {ref:g} at the same T, in % of the latter, ± its error "
+         f"({shifts.attrs['test']}: replica k starts from the same configuration at every M); "
+         f"`beyond_errors` where the two-sided p < {SIGNIFICANCE:g}, `too_few_replicas` where "
+         f"fewer than {MIN_REPLICAS} replicas have the phase resolved at both M (no spread to "
+         "test against), `not_resolved` where none has "
+         "([shift_with_M.csv](shift_with_M.csv); `warpvdw.analysis.shift_with_M`). "
          f"Each row is its own test: of k rows about {SIGNIFICANCE:g} k are beyond by chance "
          "when M moves nothing; the summary's family-wise line (Bonferroni) is the statement "
          "about the table, and the one the pooled critical-point fit is refused on.\n"]

@@ -1,23 +1,28 @@
 """Whether the gradient coefficient M moves the bulk coexistence densities beyond their errors.
 
-Per temperature and phase (liquid, vapour), each M's replica mean against the reference M's
-(default the smallest M of the table, normally 0):
+Per temperature and phase (liquid, vapour), each M against the reference M (default the
+smallest of the sweep, normally 0). Replica k of every (T, M) point starts from the same
+configuration (seed + k, `warpvdw.scenes.initial`), so from a sweep dataset the test is
+**paired**: over the n replicas whose phase is a result at both M,
 
-    shift = rho(T, M) - rho(T, M_ref),      err = sqrt(e_M^2 + e_ref^2),
+    d_k = rho_k(T, M) - rho_k(T, M_ref),   shift = mean_k d_k,
+    err = max(std(d) / sqrt(n), sqrt(sum_k (e_k,M^2 + e_k,ref^2)) / n),
 
-with e the table's quoted error of each mean (``rho_*_err``: the larger of the replica and the
-time-block standard errors). Welch's test gives its two-sided p-value: t = shift / err against
-Student's t with the Welch-Satterthwaite degrees of freedom
+(the larger of the pairs' spread and their own time-block errors e, as the coexistence table
+quotes its errors) and the two-sided p-value of t = shift / err against Student's t with n - 1
+degrees of freedom. The pairing removes what a start gives both M alike; it is what makes two
+to four replicas a point enough to see a shift of a tenth of a percent.
 
-    nu = (e_M^2 + e_ref^2)^2 / (e_M^4 / (n_M - 1) + e_ref^4 / (n_ref - 1)),
+From a coexistence table alone (CSV read back, no replicas) the test is Welch's, unpaired:
+err = sqrt(e_M^2 + e_ref^2) from the table's quoted errors, with the Welch-Satterthwaite
+degrees of freedom of the replica counts; it is weaker where the replicas are correlated.
 
-n the replicas whose phase is a result (``n_ok`` for the liquid, ``n_vapour_resolved`` for the
-vapour). Verdict per (T, M, phase):
+Verdict per (T, M, phase):
 
 - ``within_errors`` / ``beyond_errors``: p >= / < SIGNIFICANCE;
-- ``too_few_replicas``: fewer than MIN_REPLICAS on either side (no replica error to test
-  against; the shift is still given, its p-value is NaN);
-- ``not_resolved``: either density is not a result (NaN shift);
+- ``too_few_replicas``: fewer than MIN_REPLICAS pairs (or replicas on a side, unpaired): no
+  spread to test against; the shift is still given, its p-value is NaN;
+- ``not_resolved``: no replica with the phase a result at both M (NaN shift);
 - ``reference``: the reference M itself.
 
 Each point's verdict is a test at SIGNIFICANCE on its own: over k tested points about
@@ -33,77 +38,163 @@ import numpy as np
 import xarray as xr
 from scipy.stats import t as student_t
 
-__all__ = ["MIN_REPLICAS", "PHASES", "SIGNIFICANCE", "VERDICTS", "beyond_errors", "shift_with_M"]
+from warpvdw import units as U
+from warpvdw.analysis.tables import REPLICA, phase_masks
+
+__all__ = ["MIN_REPLICAS", "PHASES", "SIGNIFICANCE", "VERDICTS", "beyond_errors", "paired_lazy",
+           "shift_with_M"]
 
 #: A shift with a two-sided p-value below this is beyond the errors.
 SIGNIFICANCE = 0.05
-#: Fewest replicas on each side for a test (a replica standard error needs two).
+#: Fewest pairs (or replicas on each side) for a test: a spread needs two.
 MIN_REPLICAS = 2
-#: (density variable, count of the replicas whose value is a result, phase name).
+#: (density variable, the coexistence table's count of replicas whose value is a result, phase).
 PHASES = (("rho_liquid", "n_ok", "liquid"), ("rho_gas", "n_vapour_resolved", "vapour"))
 VERDICTS = ("within_errors", "beyond_errors", "too_few_replicas", "not_resolved", "reference")
+#: The two tests, as the dataset's ``test`` attribute names them.
+PAIRED = "paired t over replicas with the same start"
+WELCH = "Welch, unpaired, from the table's errors"
 
 
-def _welch(shift, e, e_ref, n, n_ref):
-    """Two-sided p-value of ``shift`` (arrays) with errors e, e_ref from n, n_ref replicas."""
-    var = e ** 2 + e_ref ** 2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        nu = var ** 2 / (e ** 4 / (n - 1) + e_ref ** 4 / (n_ref - 1))
-        p = 2.0 * student_t.sf(np.abs(shift) / np.sqrt(var), nu)
-    return np.where(var > 0, p, np.where(shift == 0, 1.0, 0.0))
+def reference_M(Ms, reference: float | None = None) -> float:
+    """The reference M: the nearest to ``reference`` among ``Ms``, default the smallest."""
+    Ms = np.asarray(Ms, float)
+    return float(Ms.min()) if reference is None else float(Ms[np.argmin(np.abs(Ms - reference))])
 
 
-def shift_with_M(table: xr.Dataset, reference_M: float | None = None) -> xr.Dataset | None:
-    """Shift of the liquid and vapour densities with M against ``reference_M``, and its test.
-
-    Args:
-        table: `warpvdw.analysis.coexistence_table` output over (temperature, M) with
-            ``rho_liquid``, ``rho_gas``, their ``_err``, ``n_ok`` and ``n_vapour_resolved``.
-        reference_M: the M compared against (nearest in the table); default the smallest.
-
-    Returns:
-        None for a table with fewer than two M; else a Dataset over (temperature, M) with, for
-        ``rho_liquid`` and ``rho_gas``: ``*_shift`` (mass density, rho(M) - rho(M_ref)),
-        ``*_shift_err`` (same units), ``*_shift_rel`` (shift / rho(M_ref), 1) with its
-        ``*_shift_rel_err``,
-        ``*_shift_p_value`` (Welch, NaN where untested) and ``*_shift_verdict`` (str, one of
-        VERDICTS); attributes ``reference_M``, ``significance`` and ``min_replicas``.
-    """
-    if "M" not in table.dims or table.sizes["M"] < 2:
+def paired_lazy(ds: xr.Dataset, reference: float | None = None) -> xr.Dataset | None:
+    """The lazy per-(T, M) sums of the paired test over a sweep dataset ``ds`` (T, M, R):
+    for each phase ``<name>_pairs`` (n), ``<name>_shift``, ``<name>_shift_se`` (spread),
+    ``<name>_shift_se_time`` and ``<name>_ref`` (the reference's mean over the same pairs).
+    None for fewer than two M."""
+    if "M" not in ds.dims or ds.sizes["M"] < 2:
         return None
-    Ms = table["M"].values
-    ref = float(Ms.min()) if reference_M is None else float(Ms[np.argmin(np.abs(Ms - reference_M))])
+    ref = reference_M(ds["M"].values, reference)
+    liquid_ok, vapour_ok = phase_masks(ds)
     out = {}
-    for name, count, phase in PHASES:
+    for (name, _, _), ok in zip(PHASES, (liquid_ok, vapour_ok)):
+        x = ds[name]
+        e = ds[name + "_err"] if name + "_err" in ds else xr.full_like(x, np.nan)
+        both = ok & ok.sel(M=ref, drop=True)
+        d = (x - x.sel(M=ref, drop=True)).where(both)
+        n = both.sum(REPLICA)
+        out[name + "_pairs"] = n
+        out[name + "_shift"] = d.mean(REPLICA, skipna=True)
+        out[name + "_shift_se"] = d.std(REPLICA, ddof=1, skipna=True) / np.sqrt(n.where(n >= 2))
+        var = (e ** 2 + e.sel(M=ref, drop=True) ** 2).where(both)
+        out[name + "_shift_se_time"] = np.sqrt(var.sum(REPLICA, skipna=True)) / n.where(n >= 1)
+        out[name + "_ref"] = x.sel(M=ref, drop=True).where(both).mean(REPLICA, skipna=True)
+    return xr.Dataset(out, attrs={"reference_M": ref})
+
+
+def _p_value(shift, err, dof):
+    """Two-sided p of t = shift / err with ``dof`` degrees of freedom (arrays); 1 or 0 for a
+    zero error."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = 2.0 * student_t.sf(np.abs(shift) / err, dof)
+    return np.where(err > 0, p, np.where(shift == 0, 1.0, 0.0))
+
+
+def _welch_stats(table: xr.Dataset, ref: float) -> xr.Dataset:
+    """Per phase: shift, err, dof, tested mask and the reference mean, from a table."""
+    out = {}
+    for name, count, _ in PHASES:
         x, e, n = table[name], table[name + "_err"], table[count].astype(float)
         x_ref, e_ref, n_ref = (a.sel(M=ref, drop=True) for a in (x, e, n))
-        shift = x - x_ref
-        err = np.sqrt(e ** 2 + e_ref ** 2).where(np.isfinite(shift))
-        tested = (n >= MIN_REPLICAS) & (n_ref >= MIN_REPLICAS) & np.isfinite(shift) \
-            & np.isfinite(err)
-        p = xr.apply_ufunc(_welch, shift, e, e_ref, n, n_ref).where(tested)
-        is_ref = table["M"] == ref
+        var = e ** 2 + e_ref ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dof = var ** 2 / (e ** 4 / (n - 1) + e_ref ** 4 / (n_ref - 1))
+        out[name + "_shift"] = x - x_ref
+        out[name + "_err"] = np.sqrt(var)
+        out[name + "_dof"] = dof
+        out[name + "_tested"] = (n >= MIN_REPLICAS) & (n_ref >= MIN_REPLICAS)
+        out[name + "_ref"] = x_ref + 0 * x
+    return xr.Dataset(out)
+
+
+def _paired_stats(sums: xr.Dataset) -> xr.Dataset:
+    out = {}
+    for name, _, _ in PHASES:
+        n = sums[name + "_pairs"]
+        se, st = sums[name + "_shift_se"], sums[name + "_shift_se_time"]
+        out[name + "_shift"] = sums[name + "_shift"].where(n >= 1)
+        out[name + "_err"] = xr.where(np.isfinite(se) & (se >= st.fillna(-1.0)), se, st)
+        out[name + "_dof"] = (n - 1).astype(float)
+        out[name + "_tested"] = n >= MIN_REPLICAS
+        out[name + "_ref"] = sums[name + "_ref"]
+    return xr.Dataset(out)
+
+
+def _verdicts(stats: xr.Dataset, ref: float, test: str, units: dict) -> xr.Dataset:
+    out = {}
+    for name, _, phase in PHASES:
+        shift, ref_rho = stats[name + "_shift"], stats[name + "_ref"]
+        err = stats[name + "_err"].where(np.isfinite(shift))
+        tested = stats[name + "_tested"] & np.isfinite(shift) & np.isfinite(err)
+        p = xr.apply_ufunc(_p_value, shift, err, stats[name + "_dof"]).where(tested)
+        is_ref = stats["M"] == ref
         verdict = xr.where(p < SIGNIFICANCE, "beyond_errors", "within_errors")
         verdict = xr.where(tested, verdict, "too_few_replicas")
         verdict = xr.where(np.isfinite(shift), verdict, "not_resolved")
-        verdict = xr.where(is_ref, "reference", verdict).transpose(*x.dims)
-        units = {k: v for k, v in x.attrs.items() if k != "long_name"}
-        out[name + "_shift"] = (shift.where(~is_ref)).assign_attrs(
-            long_name=f"{phase} density at M minus at M = {ref:g}", **units)
-        out[name + "_shift_err"] = err.where(~is_ref).assign_attrs(
-            long_name=f"error of the {phase} shift, sqrt(err_M^2 + err_ref^2)", **units)
-        out[name + "_shift_rel"] = (shift / x_ref).where(~is_ref).assign_attrs(
-            long_name=f"{phase} shift relative to the density at M = {ref:g}", units="1")
-        out[name + "_shift_rel_err"] = (err / abs(x_ref)).where(~is_ref).assign_attrs(
-            long_name=f"error of the relative {phase} shift", units="1")
-        out[name + "_shift_p_value"] = p.where(~is_ref).assign_attrs(
-            long_name=f"two-sided Welch p-value of the {phase} shift (NaN: untested)",
-            units="1")
-        out[name + "_shift_verdict"] = verdict.astype(str).assign_attrs(
-            long_name=f"whether M moves the {phase} density beyond its errors: p < "
-                      f"{SIGNIFICANCE:g} ({', '.join(VERDICTS)})")
-    return xr.Dataset(out, attrs=dict(reference_M=ref, significance=SIGNIFICANCE,
+        verdict = xr.where(is_ref, "reference", verdict).transpose(*shift.dims)
+        u = units.get(name, {})
+        named = {
+            "_shift": (shift, dict(long_name=f"{phase} density at M minus at M = {ref:g} "
+                                             f"({test})", **u)),
+            "_shift_err": (err, dict(long_name=f"error of the {phase} shift", **u)),
+            "_shift_rel": (shift / ref_rho, dict(
+                long_name=f"{phase} shift relative to the density at M = {ref:g}", units="1")),
+            "_shift_rel_err": (err / abs(ref_rho), dict(
+                long_name=f"error of the relative {phase} shift", units="1")),
+            "_shift_p_value": (p, dict(
+                long_name=f"two-sided p-value of the {phase} shift (NaN: untested)", units="1")),
+        }
+        for suffix, (value, attrs) in named.items():
+            value = value.where(~is_ref).transpose(*shift.dims)
+            value.attrs = attrs     # only these: the operands' attributes do not apply
+            out[name + suffix] = value
+        verdict = verdict.astype(str)
+        verdict.attrs = dict(long_name=f"whether M moves the {phase} density beyond its errors: "
+                                       f"p < {SIGNIFICANCE:g} ({', '.join(VERDICTS)})")
+        out[name + "_shift_verdict"] = verdict
+    return xr.Dataset(out, attrs=dict(reference_M=ref, test=test, significance=SIGNIFICANCE,
                                       min_replicas=MIN_REPLICAS))
+
+
+def _units(obj: xr.Dataset) -> dict:
+    """The unit attributes of each phase's density in ``obj`` (`warpvdw.units`)."""
+    return {name: U.unit_attrs(obj[name].attrs, U.DENSITY) for name, _, _ in PHASES}
+
+
+def shift_with_M(data: xr.Dataset, reference: float | None = None, *,
+                 sums: xr.Dataset | None = None) -> xr.Dataset | None:
+    """Shift of the liquid and vapour densities with M against the reference M, and its test.
+
+    Args:
+        data: a sweep dataset (T, M, replica: the paired test) or a coexistence table (T, M)
+            with ``rho_liquid``, ``rho_gas``, their ``_err``, ``n_ok`` and
+            ``n_vapour_resolved`` (Welch's test).
+        reference: the M compared against (nearest in the data); default the smallest.
+        sums: `paired_lazy` of ``data`` already computed (`warpvdw.analysis.analyze` computes
+            it in its one pass over the sweep).
+
+    Returns:
+        None with fewer than two M; else a Dataset over (temperature, M) with, for
+        ``rho_liquid`` and ``rho_gas``: ``*_shift`` (mass density, rho(M) - rho(M_ref)),
+        ``*_shift_err`` (same units), ``*_shift_rel`` (shift / rho(M_ref), 1) with its
+        ``*_shift_rel_err``, ``*_shift_p_value`` (NaN where untested) and
+        ``*_shift_verdict`` (str, one of VERDICTS); attributes ``reference_M``, ``test``,
+        ``significance`` and ``min_replicas``.
+    """
+    if "M" not in data.dims or data.sizes["M"] < 2:
+        return None
+    if REPLICA in data.dims:
+        if sums is None:
+            sums = paired_lazy(data, reference).compute()
+        return _verdicts(_paired_stats(sums), float(sums.attrs["reference_M"]), PAIRED,
+                         _units(data))
+    ref = reference_M(data["M"].values, reference)
+    return _verdicts(_welch_stats(data, ref), ref, WELCH, _units(data))
 
 
 def beyond_errors(shifts: xr.Dataset | None, family_wise: bool = False

@@ -198,7 +198,7 @@ def _set(da: xr.DataArray, units: str | dict | None, long_name: str, **extra) ->
 # 1. coexistence table
 # ----------------------------------------------------------------------------------------
 
-def _phase_masks(ds: xr.Dataset) -> tuple[xr.DataArray, xr.DataArray]:
+def phase_masks(ds: xr.Dataset) -> tuple[xr.DataArray, xr.DataArray]:
     """Lazy (T, M, R) masks of the replicas whose liquid / vapour density is a result: status
     (vapour_status) "ok" and a finite value. Files without ``vapour_status`` (written before
     the vapour verdict existed) count a vapour only above VAPOUR_RESOLUTION x the floor."""
@@ -221,7 +221,7 @@ def _coexistence_lazy(ds: xr.Dataset) -> xr.Dataset:
     """The lazy (not yet computed) part of :func:`coexistence_table`."""
     r = _replica_dim(ds)
     units = _density_units(ds)
-    liquid_ok, vapour_ok = _phase_masks(ds)
+    liquid_ok, vapour_ok = phase_masks(ds)
     both = liquid_ok & vapour_ok
     rl, rg = ds["rho_liquid"], ds["rho_gas"]
     el = ds["rho_liquid_err"] if "rho_liquid_err" in ds else xr.full_like(rl, np.nan)
