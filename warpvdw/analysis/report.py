@@ -18,6 +18,7 @@ from warpvdw.analysis.shift_with_M import (
                                            PHASES,
                                            SIGNIFICANCE,
                                            beyond_errors,
+                                           n_tested,
                                            paired_lazy,
                                            shift_with_M,
 )
@@ -391,9 +392,8 @@ def _shift_summary(shifts: xr.Dataset | None) -> list[str]:
                 text = f"the {phase} resolved at both M at no T"
             parts.append(text)
         lines.append(f"M = {float(M):g} against M = {ref:g} ({shifts.attrs['test']}, p < "
-                     f"{SIGNIFICANCE:g}): "
-                     + "; ".join(parts))
-    k = sum(int(np.isfinite(shifts[name + "_shift_p_value"]).sum()) for name, _, _ in PHASES)
+                     f"{SIGNIFICANCE:g}): " + "; ".join(parts))
+    k = n_tested(shifts)
     if k:
         moved = beyond_errors(shifts, family_wise=True)
         found = "; ".join(f"M = {m:g} moves the {phase} at T = {', '.join(f'{t:g}' for t in ts)}"

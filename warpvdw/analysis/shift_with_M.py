@@ -41,8 +41,8 @@ from scipy.stats import t as student_t
 from warpvdw import units as U
 from warpvdw.analysis.tables import REPLICA, phase_masks
 
-__all__ = ["MIN_REPLICAS", "PHASES", "SIGNIFICANCE", "VERDICTS", "beyond_errors", "paired_lazy",
-           "shift_with_M"]
+__all__ = ["MIN_REPLICAS", "PHASES", "SIGNIFICANCE", "VERDICTS", "beyond_errors", "n_tested",
+           "paired_lazy", "shift_with_M"]
 
 #: A shift with a two-sided p-value below this is beyond the errors.
 SIGNIFICANCE = 0.05
@@ -197,6 +197,13 @@ def shift_with_M(data: xr.Dataset, reference: float | None = None, *,
     return _verdicts(_welch_stats(data, ref), ref, WELCH, _units(data))
 
 
+def n_tested(shifts: xr.Dataset | None) -> int:
+    """How many (T, M, phase) shifts of ``shifts`` were tested (a finite p-value)."""
+    if shifts is None:
+        return 0
+    return sum(int(np.isfinite(shifts[name + "_shift_p_value"]).sum()) for name, _, _ in PHASES)
+
+
 def beyond_errors(shifts: xr.Dataset | None, family_wise: bool = False
                   ) -> list[tuple[float, str, list[float]]]:
     """[(M, phase, [T, ...]), ...]: where ``shifts`` (`shift_with_M`) finds M moving a bulk
@@ -205,9 +212,7 @@ def beyond_errors(shifts: xr.Dataset | None, family_wise: bool = False
     None or where no tested shift is beyond."""
     if shifts is None:
         return []
-    names = [name for name, _, _ in PHASES]
-    k = sum(int(np.isfinite(shifts[n + "_shift_p_value"]).sum()) for n in names)
-    level = SIGNIFICANCE / max(k, 1) if family_wise else SIGNIFICANCE
+    level = SIGNIFICANCE / max(n_tested(shifts), 1) if family_wise else SIGNIFICANCE
     found = []
     for M in shifts["M"].values:
         for name, _, phase in PHASES:
