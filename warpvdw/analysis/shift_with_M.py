@@ -39,7 +39,7 @@ import xarray as xr
 from scipy.stats import t as student_t
 
 from warpvdw import units as U
-from warpvdw.analysis.tables import REPLICA, phase_masks
+from warpvdw.analysis.tables import REPLICA, phase_masks, quoted_error
 
 __all__ = ["MIN_REPLICAS", "PHASES", "SIGNIFICANCE", "VERDICTS", "beyond_errors", "n_tested",
            "paired_lazy", "shift_with_M"]
@@ -113,12 +113,13 @@ def _welch_stats(table: xr.Dataset, ref: float) -> xr.Dataset:
 
 
 def _paired_stats(sums: xr.Dataset) -> xr.Dataset:
+    """Per phase: shift, err, dof, tested mask and the reference mean, from `paired_lazy`."""
     out = {}
     for name, _, _ in PHASES:
         n = sums[name + "_pairs"]
         se, st = sums[name + "_shift_se"], sums[name + "_shift_se_time"]
         out[name + "_shift"] = sums[name + "_shift"].where(n >= 1)
-        out[name + "_err"] = xr.where(np.isfinite(se) & (se >= st.fillna(-1.0)), se, st)
+        out[name + "_err"] = quoted_error(se, st)
         out[name + "_dof"] = (n - 1).astype(float)
         out[name + "_tested"] = n >= MIN_REPLICAS
         out[name + "_ref"] = sums[name + "_ref"]

@@ -217,6 +217,12 @@ def _time_se(err: xr.DataArray, n: xr.DataArray, dim: str) -> xr.DataArray:
     return (np.sqrt((err ** 2).sum(dim, skipna=True)) / n.where(n >= 1)).where(n >= 1)
 
 
+def quoted_error(se: xr.DataArray, se_time: xr.DataArray) -> xr.DataArray:
+    """The error a table quotes: the larger of the standard error over replicas (``se``,
+    NaN for one replica) and the one from the replicas' own time-block errors (``se_time``)."""
+    return xr.where(np.isfinite(se) & (se >= se_time.fillna(-1.0)), se, se_time)
+
+
 def _coexistence_lazy(ds: xr.Dataset) -> xr.Dataset:
     """The lazy (not yet computed) part of :func:`coexistence_table`."""
     r = _replica_dim(ds)
@@ -289,8 +295,8 @@ def _finish_coexistence(table: xr.Dataset, ds_attrs: dict) -> xr.Dataset:
                                      "(NaN for T >= T_c)")
     for name in ("rho_liquid", "rho_gas", "diameter", "order_parameter"):
         se, st = table[name + "_se"], table[name + "_se_time"]
-        table[name + "_err"] = _set(xr.where(np.isfinite(se) & (se >= st.fillna(-1.0)), se, st),
-                                    units, f"quoted error of {name}: the larger of the standard "
+        table[name + "_err"] = _set(quoted_error(se, st), units,
+                                    f"quoted error of {name}: the larger of the standard "
                                     "error over replicas (_se) and the one from the replicas' "
                                     "time-block errors (_se_time)")
     for ph in ("liquid", "gas"):
