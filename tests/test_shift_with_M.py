@@ -152,3 +152,39 @@ def test_analyze_writes_the_table_and_says_it_in_the_summary_and_report(tmp_path
     # one M: no table, no line
     one = analyze(_sweep(0.0).isel(M=[0]), tmp_path / "one", figures=False)
     assert "shift_with_M_csv" not in one and "against M" not in open(one["summary_txt"]).read()
+
+
+def test_joined_shift_pairs_two_sweeps_as_one_and_refuses_what_does_not_pair(tmp_path, capsys):
+    """benchmarks/coexistence/joined_shift.py: M = 0 of one sweep against M = 1 of another gives
+    the table of the one sweep holding both; a sweep whose replicas or M do not pair gets one
+    line naming what, exit 2."""
+    import pandas as pd
+    from conftest import TINY_SWEEP, load_script
+
+    from warpvdw import open_sweep
+    from warpvdw.sweep import run_sweep
+
+    def sweep(name, text):
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(text)
+        run_sweep(path, tmp_path / name, progress=False)
+        return str(tmp_path / name)
+
+    both = sweep("both", TINY_SWEEP)
+    zero = sweep("zero", TINY_SWEEP.replace("M: [0.0, 1.0]", "M: [0.0]"))
+    one = sweep("one", TINY_SWEEP.replace("M: [0.0, 1.0]", "M: [1.0]"))
+    fewer = sweep("fewer", TINY_SWEEP.replace("M: [0.0, 1.0]", "M: [1.0]")
+                       .replace("replicas: 3", "replicas: 2"))
+    script = load_script("benchmarks/coexistence/joined_shift.py")
+    out = tmp_path / "joined.csv"
+    assert script.main([zero, one, "--out", str(out)]) == 0
+    joined = pd.read_csv(out)
+    with open_sweep(both) as ds:
+        expected = shift_with_M(ds.load()).to_dataframe().reset_index()
+    pd.testing.assert_frame_equal(joined, expected[joined.columns], check_dtype=False)
+    capsys.readouterr()
+    for args, words in (([zero, both], "M = 0 is in both sweeps"),
+                        ([zero, fewer], "the replicas do not pair")):
+        assert script.main(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and words in err
