@@ -38,8 +38,14 @@ import numpy as np
 import xarray as xr
 from scipy.stats import t as student_t
 
-from warpvdw import units as U
-from warpvdw.analysis.tables import REPLICA, phase_masks, quoted_error
+from warpvdw.analysis.tables import (
+                                     REPLICA,
+                                     _density_units,
+                                     _mean_se,
+                                     _time_se,
+                                     phase_masks,
+                                     quoted_error,
+)
 
 __all__ = ["MIN_REPLICAS", "PHASES", "SIGNIFICANCE", "VERDICTS", "beyond_errors", "n_tested",
            "paired_lazy", "shift_with_M"]
@@ -79,10 +85,9 @@ def paired_lazy(ds: xr.Dataset, reference: float | None = None) -> xr.Dataset | 
         d = (x - x.sel(M=ref, drop=True)).where(both)
         n = both.sum(REPLICA)
         out[name + "_pairs"] = n
-        out[name + "_shift"] = d.mean(REPLICA, skipna=True)
-        out[name + "_shift_se"] = d.std(REPLICA, ddof=1, skipna=True) / np.sqrt(n.where(n >= 2))
-        var = (e ** 2 + e.sel(M=ref, drop=True) ** 2).where(both)
-        out[name + "_shift_se_time"] = np.sqrt(var.sum(REPLICA, skipna=True)) / n.where(n >= 1)
+        out[name + "_shift"], out[name + "_shift_se"] = _mean_se(d, n, REPLICA)
+        pair_err = np.hypot(e, e.sel(M=ref, drop=True)).where(both)
+        out[name + "_shift_se_time"] = _time_se(pair_err, n, REPLICA)
         out[name + "_ref"] = x.sel(M=ref, drop=True).where(both).mean(REPLICA, skipna=True)
     return xr.Dataset(out, attrs={"reference_M": ref})
 
@@ -108,7 +113,7 @@ def _welch_stats(table: xr.Dataset, ref: float) -> xr.Dataset:
         out[name + "_err"] = np.sqrt(var)
         out[name + "_dof"] = dof
         out[name + "_tested"] = (n >= MIN_REPLICAS) & (n_ref >= MIN_REPLICAS)
-        out[name + "_ref"] = x_ref + 0 * x
+        out[name + "_ref"] = x_ref.broadcast_like(x)
     return xr.Dataset(out)
 
 
@@ -118,7 +123,7 @@ def _paired_stats(sums: xr.Dataset) -> xr.Dataset:
     for name, _, _ in PHASES:
         n = sums[name + "_pairs"]
         se, st = sums[name + "_shift_se"], sums[name + "_shift_se_time"]
-        out[name + "_shift"] = sums[name + "_shift"].where(n >= 1)
+        out[name + "_shift"] = sums[name + "_shift"]
         out[name + "_err"] = quoted_error(se, st)
         out[name + "_dof"] = (n - 1).astype(float)
         out[name + "_tested"] = n >= MIN_REPLICAS
@@ -127,6 +132,8 @@ def _paired_stats(sums: xr.Dataset) -> xr.Dataset:
 
 
 def _verdicts(stats: xr.Dataset, ref: float, test: str, units: dict) -> xr.Dataset:
+    """The output of `shift_with_M` from the per-phase statistics ``stats``; ``units``: the
+    densities' unit attributes."""
     out = {}
     for name, _, phase in PHASES:
         shift, ref_rho = stats[name + "_shift"], stats[name + "_ref"]
@@ -138,11 +145,10 @@ def _verdicts(stats: xr.Dataset, ref: float, test: str, units: dict) -> xr.Datas
         verdict = xr.where(tested, verdict, "too_few_replicas")
         verdict = xr.where(np.isfinite(shift), verdict, "not_resolved")
         verdict = xr.where(is_ref, "reference", verdict).transpose(*shift.dims)
-        u = units.get(name, {})
         named = {
             "_shift": (shift, dict(long_name=f"{phase} density at M minus at M = {ref:g} "
-                                             f"({test})", **u)),
-            "_shift_err": (err, dict(long_name=f"error of the {phase} shift", **u)),
+                                             f"({test})", **units)),
+            "_shift_err": (err, dict(long_name=f"error of the {phase} shift", **units)),
             "_shift_rel": (shift / ref_rho, dict(
                 long_name=f"{phase} shift relative to the density at M = {ref:g}", units="1")),
             "_shift_rel_err": (err / abs(ref_rho), dict(
@@ -160,11 +166,6 @@ def _verdicts(stats: xr.Dataset, ref: float, test: str, units: dict) -> xr.Datas
         out[name + "_shift_verdict"] = verdict
     return xr.Dataset(out, attrs=dict(reference_M=ref, test=test, significance=SIGNIFICANCE,
                                       min_replicas=MIN_REPLICAS))
-
-
-def _units(obj: xr.Dataset) -> dict:
-    """The unit attributes of each phase's density in ``obj`` (`warpvdw.units`)."""
-    return {name: U.unit_attrs(obj[name].attrs, U.DENSITY) for name, _, _ in PHASES}
 
 
 def shift_with_M(data: xr.Dataset, reference: float | None = None, *,
@@ -193,9 +194,9 @@ def shift_with_M(data: xr.Dataset, reference: float | None = None, *,
         if sums is None:
             sums = paired_lazy(data, reference).compute()
         return _verdicts(_paired_stats(sums), float(sums.attrs["reference_M"]), PAIRED,
-                         _units(data))
+                         _density_units(data))
     ref = reference_M(data["M"].values, reference)
-    return _verdicts(_welch_stats(data, ref), ref, WELCH, _units(data))
+    return _verdicts(_welch_stats(data, ref), ref, WELCH, _density_units(data))
 
 
 def n_tested(shifts: xr.Dataset | None) -> int:
