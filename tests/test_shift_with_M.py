@@ -155,9 +155,9 @@ def test_analyze_writes_the_table_and_says_it_in_the_summary_and_report(tmp_path
 
 
 def test_joined_shift_pairs_two_sweeps_as_one_and_refuses_what_does_not_pair(tmp_path, capsys):
-    """benchmarks/coexistence/joined_shift.py: M = 0 of one sweep against M = 1 of another gives
-    the table of the one sweep holding both; a sweep whose replicas or M do not pair gets one
-    line naming what, exit 2."""
+    """benchmarks/coexistence/joined_shift.py (`pair_sweeps`): M = 0 of one sweep against M = 1
+    of another gives the table of the one sweep holding both; a sweep whose M, replicas or
+    temperatures do not pair gets one line naming what, exit 2."""
     import pandas as pd
     from conftest import TINY_SWEEP, load_script
 
@@ -175,6 +175,8 @@ def test_joined_shift_pairs_two_sweeps_as_one_and_refuses_what_does_not_pair(tmp
     one = sweep("one", TINY_SWEEP.replace("M: [0.0, 1.0]", "M: [1.0]"))
     fewer = sweep("fewer", TINY_SWEEP.replace("M: [0.0, 1.0]", "M: [1.0]")
                        .replace("replicas: 3", "replicas: 2"))
+    hotter = sweep("hotter", TINY_SWEEP.replace("M: [0.0, 1.0]", "M: [1.0]")
+                        .replace("temperatures: [0.7, 0.9]", "temperatures: [0.7, 1.0]"))
     script = load_script("benchmarks/coexistence/joined_shift.py")
     out = tmp_path / "joined.csv"
     assert script.main([zero, one, "--out", str(out)]) == 0
@@ -184,7 +186,8 @@ def test_joined_shift_pairs_two_sweeps_as_one_and_refuses_what_does_not_pair(tmp
     pd.testing.assert_frame_equal(joined, expected[joined.columns], check_dtype=False)
     capsys.readouterr()
     for args, words in (([zero, both], "M = 0 is in both sweeps"),
-                        ([zero, fewer], "the replicas do not pair")):
+                        ([zero, fewer], "the replicas do not pair"),
+                        ([zero, hotter], "allowed: the same temperatures")):
         assert script.main(args) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and words in err

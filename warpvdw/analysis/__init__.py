@@ -5,7 +5,8 @@ refusal, interface and thermal summaries, figures, and the report.
               van der Waals reference
     critical  estimate_critical_point / critical_point_fits (refused where the data cannot
               support a fit)
-    shift_with_M  shift_with_M: whether M moves the bulk densities beyond their errors
+    shift_with_M  shift_with_M: whether M moves the bulk densities beyond their errors;
+              pair_sweeps, the reference M of one sweep against the M of another
     figures   phase diagram, histograms, width against M, tension
     report    analyze: every table, figure, derived.nc, summary.txt and report.md
 """
@@ -16,7 +17,7 @@ from warpvdw.analysis.critical import (
                                      estimate_critical_point,
 )
 from warpvdw.analysis.report import analyze, format_estimate, summary_lines
-from warpvdw.analysis.shift_with_M import shift_with_M
+from warpvdw.analysis.shift_with_M import pair_sweeps, shift_with_M
 from warpvdw.analysis.tables import (
                                      STATUS_VALUES,
                                      VAPOUR_RESOLUTION,
@@ -36,4 +37,4 @@ __all__ = ["STATUS_VALUES", "VAPOUR_RESOLUTION", "VAPOUR_STATUS_VALUES", "Critic
            "analyze", "coexistence_table", "critical_point_fits", "estimate_critical_point",
            "exact_binodal", "exact_critical_point", "exact_spinodal", "fit_interface_width",
            "format_estimate", "histogram_peaks", "interface_table", "mean_histogram",
-           "shift_with_M", "summary_lines", "thermal_summary"]
+           "pair_sweeps", "shift_with_M", "summary_lines", "thermal_summary"]

@@ -97,7 +97,9 @@ def _sanitize_attrs(obj):
     return obj
 
 
-def _to_csv(obj: xr.Dataset, path: str) -> str:
+def write_csv(obj: xr.Dataset, path: str) -> str:
+    """``obj`` as one CSV row per coordinate combination (its attributes are not kept); returns
+    ``path``."""
     df = obj.to_dataframe()
     df.to_csv(path)
     return path
@@ -240,7 +242,7 @@ def redraw_figures(report_dir) -> dict[str, str]:
 def _write_tables(p: _Products, out_dir: str, paths: dict) -> None:
     import pandas as pd
 
-    paths["coexistence_csv"] = _to_csv(p.table, os.path.join(out_dir, "coexistence.csv"))
+    paths["coexistence_csv"] = write_csv(p.table, os.path.join(out_dir, "coexistence.csv"))
     cp_path = os.path.join(out_dir, "critical_point.csv")
     pd.DataFrame([f.to_dict() for f in p.fits]).to_csv(cp_path, index=False)
     paths["critical_point_csv"] = cp_path
@@ -248,7 +250,7 @@ def _write_tables(p: _Products, out_dir: str, paths: dict) -> None:
         itab = p.itab
         main_vars = [v for v in itab.data_vars if set(itab[v].dims) == {"temperature", "M"}]
         fit_vars = [v for v in itab.data_vars if itab[v].dims == ("temperature",)]
-        paths["interface_csv"] = _to_csv(itab[main_vars], os.path.join(out_dir, "interface.csv"))
+        paths["interface_csv"] = write_csv(itab[main_vars], os.path.join(out_dir, "interface.csv"))
         df = itab[fit_vars].to_dataframe()
         for k in ("width_exponent_pooled", "width_exponent_pooled_err", "width_exponent_theory"):
             df[k] = itab.attrs.get(k, math.nan)
@@ -256,9 +258,9 @@ def _write_tables(p: _Products, out_dir: str, paths: dict) -> None:
         df.to_csv(fp)
         paths["interface_fit_csv"] = fp
     if p.therm is not None:
-        paths["thermal_csv"] = _to_csv(p.therm, os.path.join(out_dir, "thermal.csv"))
+        paths["thermal_csv"] = write_csv(p.therm, os.path.join(out_dir, "thermal.csv"))
     if p.shifts is not None:
-        paths["shift_with_M_csv"] = _to_csv(p.shifts, os.path.join(out_dir, "shift_with_M.csv"))
+        paths["shift_with_M_csv"] = write_csv(p.shifts, os.path.join(out_dir, "shift_with_M.csv"))
 
 
 def _write_derived(p: _Products, attrs: dict, out_dir: str, paths: dict) -> None:
@@ -351,7 +353,7 @@ def summary_lines(table: xr.Dataset, fits, shifts: xr.Dataset | None = None) -> 
     for st in STATUS_VALUES:
         if st != "ok" and "n_" + st in table and int(table["n_" + st].sum()):
             lines.append(f"{int(table['n_' + st].sum())} replicas {st}")
-    lines += _shift_summary(shifts)
+    lines += shift_summary_lines(shifts)
     for f in fits:
         if f.beta_free:
             continue
@@ -365,7 +367,7 @@ def summary_lines(table: xr.Dataset, fits, shifts: xr.Dataset | None = None) -> 
     return lines
 
 
-def _shift_summary(shifts: xr.Dataset | None) -> list[str]:
+def shift_summary_lines(shifts: xr.Dataset | None) -> list[str]:
     """One line per M against the reference, e.g. 'M = 1 against M = 0 (paired t ..., p < 0.05): the
     liquid beyond its errors at 3 of 10 tested T; the vapour beyond its errors at 1 of 4
     tested T, untested at 2 (< 2 replicas)'."""
@@ -418,7 +420,7 @@ def _report(ds, p: "_Products", figs: dict, paths: dict, out_dir: str) -> str:
 
     L += _report_verdicts(p.table)
     L += _report_coexistence(p.table, figs)
-    L += _report_shift_with_M(p.shifts)
+    L += shift_with_M_section(p.shifts)
     L += _report_critical(p.fits)
     L += _report_histograms(figs)
     L += _report_interface(p.itab, figs)
@@ -480,7 +482,7 @@ def _report_coexistence(table, figs) -> list[str]:
     return L
 
 
-def _report_shift_with_M(shifts) -> list[str]:
+def shift_with_M_section(shifts) -> list[str]:
     """The shift of each bulk density with M against the reference M, and its verdict."""
     if shifts is None:
         return []

@@ -47,8 +47,8 @@ from warpvdw.analysis.tables import (
                                      quoted_error,
 )
 
-__all__ = ["MIN_REPLICAS", "PHASES", "SIGNIFICANCE", "VERDICTS", "beyond_errors", "n_tested",
-           "paired_lazy", "shift_with_M"]
+__all__ = ["MIN_REPLICAS", "PHASES", "SIGNIFICANCE", "VARIABLES", "VERDICTS", "beyond_errors",
+           "n_tested", "paired_lazy", "pair_sweeps", "shift_with_M"]
 
 #: A shift with a two-sided p-value below this is beyond the errors.
 SIGNIFICANCE = 0.05
@@ -57,6 +57,8 @@ MIN_REPLICAS = 2
 #: (density variable, the coexistence table's count of replicas whose value is a result, phase).
 PHASES = (("rho_liquid", "n_ok", "liquid"), ("rho_gas", "n_vapour_resolved", "vapour"))
 VERDICTS = ("within_errors", "beyond_errors", "too_few_replicas", "not_resolved", "reference")
+#: The per-replica variables the paired test reads from a sweep dataset.
+VARIABLES = ("rho_liquid", "rho_gas", "rho_liquid_err", "rho_gas_err", "status", "vapour_status")
 #: The two tests, as the dataset's ``test`` attribute names them.
 PAIRED = "paired t over replicas with the same start"
 WELCH = "Welch, unpaired, from the table's errors"
@@ -197,6 +199,39 @@ def shift_with_M(data: xr.Dataset, reference: float | None = None, *,
                          _density_units(data))
     ref = reference_M(data["M"].values, reference)
     return _verdicts(_welch_stats(data, ref), ref, WELCH, _density_units(data))
+
+
+def pair_sweeps(reference: xr.Dataset, other: xr.Dataset) -> xr.Dataset:
+    """The smallest M of the sweep dataset ``reference`` joined along M with every M of
+    ``other`` (both (T, M, replica), as `warpvdw.open_sweep` gives them), for the paired test
+    of `shift_with_M` across two sweeps: M = 0 of one capillary form against M > 0 of the
+    other (M = 0 is the same physics in both), or two runs that differ only in M. Replica k
+    pairs with replica k, so both must have the same replicas, seeds and temperatures.
+
+    Returns:
+        A dataset of `VARIABLES` over (temperature, M, replica), the reference M first.
+    Raises:
+        ValueError: one line naming what does not pair (the reference M also in ``other``,
+            other replicas or seeds, other temperatures).
+    """
+    M_ref = float(reference["M"].min())
+    if M_ref in other["M"].values:
+        raise ValueError(f"other: M = {M_ref:g} is in both sweeps; allowed: the other sweep "
+                         "without the reference M")
+
+    def seeds(ds):
+        return ds["seed"].isel(temperature=0, M=0).values.tolist() if "seed" in ds else None
+
+    if reference.sizes[REPLICA] != other.sizes[REPLICA] or seeds(reference) != seeds(other):
+        raise ValueError("other: the replicas do not pair (different replica counts or seeds); "
+                         "allowed: the same replicas and seeds")
+    try:
+        return xr.concat([reference.sel(M=[M_ref])[list(VARIABLES)], other[list(VARIABLES)]],
+                         "M", join="exact")
+    except ValueError:
+        raise ValueError(f"other: temperatures {other['temperature'].values.tolist()}, the "
+                         f"reference's {reference['temperature'].values.tolist()}; allowed: "
+                         "the same temperatures") from None
 
 
 def n_tested(shifts: xr.Dataset | None) -> int:
