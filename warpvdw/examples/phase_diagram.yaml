@@ -11,7 +11,8 @@
 # binodal at every T and M; the vapour resolved at T = 0.85-1.1 (within 2.9 %), not below
 # (floor_limited: at m = 0.25 the vapour needs rho_g >= 0.066); the critical point accepted
 # for M = 1 (T_c 1.1864 +- 0.0015, rho_c 0.6582 +- 0.0019), refused for M = 0 (unstable
-# when T = 1.1 is left out). M = 1 lowers the liquid by 0.02-0.27 % (all T) and the vapour by
+# when T = 1.1 is left out). M = 1 lowers the liquid by 0.02-0.27 % (all T; at T = 0.9-1.1
+# within 2.2 errors of this box's continuum limit, -0.04 to -0.12 %) and the vapour by
 # up to 3.4 % (T = 0.85-1.0); `warpvdw analyze`'s test (shift_with_M.csv) finds that beyond
 # the errors at 3 of 16 points, at none family-wise: two replicas test it weakly. The vapour's shift is
 # the discrete capillary term's own (benchmarks/coexistence/mean_field.py gives it in the
