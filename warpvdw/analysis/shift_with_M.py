@@ -214,7 +214,7 @@ def pair_sweeps(reference: xr.Dataset, other: xr.Dataset) -> xr.Dataset:
         ValueError: one line naming what does not pair (the reference M also in ``other``,
             other replicas or seeds, other temperatures).
     """
-    M_ref = float(reference["M"].min())
+    M_ref = reference_M(reference["M"].values)
     if M_ref in other["M"].values:
         raise ValueError(f"other: M = {M_ref:g} is in both sweeps; allowed: the other sweep "
                          "without the reference M")
@@ -225,13 +225,12 @@ def pair_sweeps(reference: xr.Dataset, other: xr.Dataset) -> xr.Dataset:
     if reference.sizes[REPLICA] != other.sizes[REPLICA] or seeds(reference) != seeds(other):
         raise ValueError("other: the replicas do not pair (different replica counts or seeds); "
                          "allowed: the same replicas and seeds")
-    try:
-        return xr.concat([reference.sel(M=[M_ref])[list(VARIABLES)], other[list(VARIABLES)]],
-                         "M", join="exact")
-    except ValueError:
-        raise ValueError(f"other: temperatures {other['temperature'].values.tolist()}, the "
-                         f"reference's {reference['temperature'].values.tolist()}; allowed: "
-                         "the same temperatures") from None
+    temps, ref_temps = other["temperature"].values, reference["temperature"].values
+    if not np.array_equal(temps, ref_temps):
+        raise ValueError(f"other: temperatures {temps.tolist()}, the reference's "
+                         f"{ref_temps.tolist()}; allowed: the same temperatures")
+    return xr.concat([reference.sel(M=[M_ref])[list(VARIABLES)], other[list(VARIABLES)]], "M",
+                     join="exact")
 
 
 def n_tested(shifts: xr.Dataset | None) -> int:
