@@ -121,3 +121,14 @@ def test_variational_capillary_leaves_the_binodal_alone(mean_field):
     assert liquid == pytest.approx(exact.rho_liquid, rel=1e-4)
     assert vapour == pytest.approx(exact.rho_gas, rel=3e-4)
     assert bulk["paper"][1] < 0.98 * exact.rho_gas
+
+
+def test_interface_width_recovers_the_tanh_of_a_periodic_slab(mean_field):
+    """A periodic slab whose rho is the fitted model itself at both interfaces (liquid 1.3 in
+    the middle 40 %, vapour 0.12) returns the model's w, for a narrow and a wide interface."""
+    slab = mean_field.Slab(100.0, 0.1, 3.0, 6.0)
+    half = mean_field.SLAB_FRACTION * slab.length / 2
+    depth = half - np.abs(slab.x - slab.length / 2)           # distance into the liquid
+    for w in (1.5, 4.0):
+        rho = 0.12 + 0.5 * (1.3 - 0.12) * (1 + np.tanh(depth / w))
+        assert mean_field.interface_width(slab, rho) == pytest.approx(w, rel=1e-6)

@@ -54,6 +54,27 @@ def test_resume_really_starts_from_the_checkpoint(tmp_path, monkeypatch):
     assert steps == [PARAMS.equilibration_steps + 2 * PARAMS.sample_every]
 
 
+def test_a_run_killed_in_its_equilibration_resumes_from_there_to_the_same_dataset(
+        tmp_path, monkeypatch):
+    """Equilibration is checkpointed too (every checkpoint_every x sample_every steps): a run
+    killed after the first such checkpoint (step 20 of 45) resumes at step 20, not 0, and
+    ends with the dataset of an uninterrupted run."""
+    params = SceneParameters(n_particles=150, aspect_ratio=1.2, equilibration_steps=45,
+                             steps=40, sample_every=10)
+    straight = run_scene("slab", params, n_replicas=2, device="cpu")
+    stem = tmp_path / "slab"
+    restore = die_after_checkpoint(monkeypatch, Killed, at=1)
+    with pytest.raises(Killed):
+        run_scene("slab", params, n_replicas=2, device="cpu", checkpoint=stem, checkpoint_every=2)
+    restore()
+    steps = []
+    resumed = run_scene("slab", params, n_replicas=2, device="cpu", checkpoint=stem,
+                        checkpoint_every=2, on_batch=lambda b: steps.append(b.step_count))
+    assert steps == [2 * params.sample_every]
+    _compare(straight, resumed)
+    assert resumed.attrs["seconds_equilibration"] > 0
+
+
 @pytest.mark.parametrize("damage", ["truncate_batch", "flip_state", "delete_sums"])
 def test_damaged_checkpoint_is_set_aside_and_the_run_starts_over(tmp_path, monkeypatch, damage):
     """A truncated batch file, a changed loop state or a lost checksum file: the next run

@@ -32,7 +32,8 @@ C does.
     python benchmarks/coexistence/mean_field.py --temperatures 0.9 1.0 --M 0 1 [--length 160]
 
 Prints per (T, M) the bulk densities (the means of rho over the central 20 % of each phase)
-against the exact binodal, and against M = 0 when the first M is 0. On this project's CPU
+against the exact binodal and the interface width w of rho (the tanh fit of the particles'
+`interface.csv`), and against M = 0 when the first M is 0. On this project's CPU
 (2026-12-17): 2-6 s a point with --length 120, ~20 s with 200. Below T ~ 0.7 the vapour
 (< 0.03) is too thin for the solver to converge from its start, and with h well below the
 interface's width (h = 0.375 at M = 1) it wanders off; a point that did not converge says so
@@ -43,9 +44,10 @@ import argparse
 import time
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import curve_fit, least_squares
 
 from warpvdw.eos import VanDerWaals
+from warpvdw.scenes.coexistence import interface_model, interface_model_jacobian
 
 SLAB_FRACTION = 0.4      # of the box that the liquid fills at the start
 BULK_FRACTION = 0.2      # the central part of each phase that the bulk means are taken over
@@ -177,6 +179,18 @@ def bulk_densities(slab: Slab, rho: np.ndarray) -> tuple[float, float]:
     return float(rho[liquid].mean()), float(rho[vapour].mean())
 
 
+def interface_width(slab: Slab, rho: np.ndarray) -> float:
+    """w of `warpvdw.scenes.coexistence.interface_model` (the tanh the particles' fields are
+    fitted with) fitted to rho (N,) across the slab's interface at x = (1 + SLAB_FRACTION)
+    length / 2, over 95 % of each phase's half thickness on either side."""
+    s = (1 + SLAB_FRACTION) * slab.length / 2 - slab.x          # distance into the liquid
+    near = (s < 0.95 * SLAB_FRACTION * slab.length / 2) & \
+        (s > -0.95 * (1 - SLAB_FRACTION) * slab.length / 2)
+    start = [rho.max(), rho.min(), 0.0, 1.0]
+    fit, _ = curve_fit(interface_model, s[near], rho[near], p0=start, jac=interface_model_jacobian)
+    return float(fit[3])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--temperatures", type=float, nargs="+", default=[0.9])
@@ -219,15 +233,19 @@ def main(argv=None) -> int:
             t0 = time.time()
             n, residual, converged = solve(slab, n, T, M, args.wavelength, args.max_evaluations,
                                            args.capillary)
-            liquid, vapour = bulk_densities(slab, fields(slab, n, 0.0)["rho"])
+            rho = fields(slab, n, 0.0)["rho"]
+            liquid, vapour = bulk_densities(slab, rho)
+            width = interface_width(slab, rho)
             line = (f"T {T:g}, M {M:g}: liquid {liquid:.5f} ({(liquid / exact.rho_liquid - 1) * 100:+.3f} "
                     f"% of exact {exact.rho_liquid:.5f}), vapour {vapour:.5f} "
-                    f"({(vapour / exact.rho_gas - 1) * 100:+.3f} % of {exact.rho_gas:.5f})")
+                    f"({(vapour / exact.rho_gas - 1) * 100:+.3f} % of {exact.rho_gas:.5f}), "
+                    f"width {width:.3f}")
             if reference is not None:
                 line += (f"; against M = 0: liquid {(liquid / reference[0] - 1) * 100:+.3f} %, "
-                         f"vapour {(vapour / reference[1] - 1) * 100:+.3f} %")
+                         f"vapour {(vapour / reference[1] - 1) * 100:+.3f} %, "
+                         f"width {(width / reference[2] - 1) * 100:+.2f} %")
             if M == 0:
-                reference = (liquid, vapour)
+                reference = (liquid, vapour, width)
             status = "" if converged and residual < 1e-8 else "  NOT CONVERGED"
             print(f"{line}; max|a_x| {residual:.1e} ({time.time() - t0:.1f} s){status}", flush=True)
     return 0

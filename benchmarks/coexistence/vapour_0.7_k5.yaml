@@ -11,7 +11,10 @@
 # the other two still rising, not_equilibrated), floor_limited at 0.65. The M = 1 batch was
 # still running after 9 more minutes when the device time ran out: not measured
 # (docs/phase_diagram.md, "Conductivity 5 on a GPU"). The CPU slab at T = 0.7 (2968
-# particles, its own box) took 4970 s.
+# particles, its own box) took 4970 s. At T = 0.8 on this project's CPU (2026-12-18,
+# `--set 'temperatures=[0.8]' --set 'M=[0.0]' --set replicas=2 --device cpu`, 3194
+# particles, its own box; 7590 s of stepping a replica, one a core): both ok, liquid -0.21 %,
+# vapour +2.16 +- 0.15 % (docs/phase_diagram.md, "The vapour at T = 0.8 with m = 0.125").
 #
 #   warpvdw run benchmarks/coexistence/vapour_0.7_k5.yaml --out runs/vapour_0.7_k5 --device cuda
 #

@@ -58,7 +58,8 @@ MIN_REPLICAS = 2
 PHASES = (("rho_liquid", "n_ok", "liquid"), ("rho_gas", "n_vapour_resolved", "vapour"))
 VERDICTS = ("within_errors", "beyond_errors", "too_few_replicas", "not_resolved", "reference")
 #: The per-replica variables the paired test reads from a sweep dataset.
-VARIABLES = ("rho_liquid", "rho_gas", "rho_liquid_err", "rho_gas_err", "status", "vapour_status")
+VARIABLES = (*(name for name, _, _ in PHASES), *(name + "_err" for name, _, _ in PHASES),
+             "status", "vapour_status")
 #: The two tests, as the dataset's ``test`` attribute names them.
 PAIRED = "paired t over replicas with the same start"
 WELCH = "Welch, unpaired, from the table's errors"

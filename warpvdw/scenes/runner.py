@@ -62,9 +62,10 @@ class DamagedCheckpoint(RuntimeError):
 
 
 class RunCheckpoint:
-    """Checkpoint of a `run_scene` in progress, at a sample boundary: ``PATH.npz`` holds the
-    batch (`warpvdw.engine.checkpoint`), ``PATH.run.pkl`` the runner's loop state (next sample,
-    time series, histogram sums, the observers), ``PATH.sha256`` the SHA-256 of both. All are
+    """Checkpoint of a `run_scene` in progress, at a sample boundary or a step of its
+    equilibration: ``PATH.npz`` holds the batch (`warpvdw.engine.checkpoint`), ``PATH.run.pkl``
+    the runner's loop state (equilibration steps left, next sample, time series, histogram
+    sums, the observers), ``PATH.sha256`` the SHA-256 of both. All are
     written atomically, the checksums last, so a readable loop state always belongs to a
     complete batch file of the same sample, and a damaged file is found before it is used."""
 
@@ -160,7 +161,8 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
             it (same trajectory as an uninterrupted run on the same device); it is written every
             ``checkpoint_every`` samples and removed when the run is done. Observers must be
             picklable (the frame recorder is not).
-        checkpoint_every: samples between checkpoints (0: none written).
+        checkpoint_every: samples between checkpoints, and checkpoint_every x sample_every
+            steps between those of the equilibration (0: none written).
     Returns:
         Dataset over (temperature, M, replica[, density_bin | time]).
     """
@@ -181,7 +183,8 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
         if on_batch is not None:
             on_batch(batch)
     else:
-        batch, loop = _fresh_start(block, device, on_batch, tick, started)
+        batch, loop = _fresh_start(block, device, on_batch, started)
+    _equilibrate(block, batch, loop, observers, ckpt, checkpoint_every, tick)
     _sample(block, batch, loop, observers, ckpt, checkpoint_every, tick)
     if bar is not None:
         bar.close()
@@ -285,8 +288,9 @@ def _resume(ckpt, device, observers):
     return batch, loop
 
 
-def _fresh_start(block: _Block, device, on_batch, tick, started):
-    """The batch built from the initial condition and equilibrated, and a new loop state."""
+def _fresh_start(block: _Block, device, on_batch, started):
+    """The batch built from the initial condition, and a new loop state with the whole
+    equilibration still to run."""
     params = block.params
     if params.dt == "auto":
         # from this block's configuration alone (a sweep resolves it once for its whole grid)
@@ -314,16 +318,36 @@ def _fresh_start(block: _Block, device, on_batch, tick, started):
             batch.conduction_rate_bound = probe.state["conduction_rate"]
     if on_batch is not None:
         on_batch(batch)
-    seconds = dict.fromkeys(PHASES, 0.0)
-    with _timed(batch, seconds, "equilibration"):
-        batch.step(params.equilibration_steps, callback=tick)
+    n = block.n_samples
+    loop = dict(next_sample=0, equilibration_left=params.equilibration_steps, started=started,
+                time_step=time_step, n_hist=0, times=np.zeros(n),
+                hist_sum=np.zeros((block.size, len(block.centres))),
+                series={k: np.full((block.size, n), np.nan) for k in SERIES},
+                seconds=dict.fromkeys(PHASES, 0.0))
+    return batch, loop
+
+
+def _equilibrate(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_every: int, tick):
+    """Run the equilibration steps still left (``loop["equilibration_left"]``: None once
+    equilibrated, and absent in checkpoints from before it, which were all written in
+    production) at the start temperature, with a checkpoint every ``checkpoint_every`` x
+    sample_every steps as in production; then set the production targets and t = 0."""
+    left = loop.get("equilibration_left")
+    if left is None:
+        return
+    every = checkpoint_every * block.params.sample_every if ckpt is not None else 0
+    while left > 0:
+        n = min(left, every) if every else left
+        with _timed(batch, loop["seconds"], "equilibration"):
+            batch.step(n, callback=tick)
+        left -= n
+        loop["equilibration_left"] = left
+        if left > 0:
+            with _timed(batch, loop["seconds"], "checkpoints"):
+                ckpt.save(batch, {**loop, "observers": observers, "step_count": batch.step_count})
     batch.set_target_temperature(block.T_rep)
     batch.time = 0.0
-    n = block.n_samples
-    loop = dict(next_sample=0, started=started, time_step=time_step, n_hist=0,
-                times=np.zeros(n), hist_sum=np.zeros((block.size, len(block.centres))),
-                series={k: np.full((block.size, n), np.nan) for k in SERIES}, seconds=seconds)
-    return batch, loop
+    loop["equilibration_left"] = None
 
 
 #: The parts of a run whose wall time is recorded (dataset attribute ``seconds_<phase>``).

@@ -510,8 +510,9 @@ class SweepConfig:
             first grid values; each batch sets its own).
         device: requested device ("cpu", "cuda", "cuda:N") or None for auto.
         batch_size: most replicas (T x M x replica points) per batch, or None: fit the device.
-        checkpoint_every: checkpoint a running batch every this many samples (0: never); a
-            killed run resumes each unfinished batch from its last checkpoint.
+        checkpoint_every: checkpoint a running batch every this many samples, and its
+            equilibration every this many x sample_every steps (0: never); a killed run
+            resumes each unfinished batch from its last checkpoint.
         cluster: `Cluster` or None.
         description: free text from the file.
         text: the sweep file's text, as read.
