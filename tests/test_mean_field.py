@@ -86,9 +86,10 @@ def test_slab_at_M_0_sits_on_the_exact_binodal(mean_field):
     assert np.abs(n - start).max() > 0.01
 
 
-def test_capillary_potential_is_the_derivative_of_the_energy(mean_field):
+@pytest.mark.parametrize("kernel", ["H", "h"])
+def test_capillary_potential_is_the_derivative_of_the_energy(mean_field, kernel):
     """mu_cap(x) dx = dE_cap / dn_x: the adjoint code against central differences of E_cap
-    along a random smooth direction."""
+    along a random smooth direction, with g of rhobar (H) and of rho (h)."""
     slab = mean_field.Slab(24.0, 0.1, 1.0, 2.0)
     x = slab.x
     n = 0.8 + 0.5 * np.cos(2 * np.pi * x / 24.0) + 0.2 * np.sin(6 * np.pi * x / 24.0)
@@ -96,16 +97,17 @@ def test_capillary_potential_is_the_derivative_of_the_energy(mean_field):
     direction = sum(rng.normal() * np.cos(2 * np.pi * k * x / 24.0 + rng.uniform(0, 6.3))
                     for k in range(1, 8))
     eps = 1e-5
-    numeric = (mean_field.capillary_energy(slab, n + eps * direction, 1.5)
-               - mean_field.capillary_energy(slab, n - eps * direction, 1.5)) / (2 * eps)
-    analytic = np.sum(mean_field.capillary_potential(slab, n, 1.5) * direction) * slab.dx
+    numeric = (mean_field.capillary_energy(slab, n + eps * direction, 1.5, kernel)
+               - mean_field.capillary_energy(slab, n - eps * direction, 1.5, kernel)) / (2 * eps)
+    analytic = np.sum(mean_field.capillary_potential(slab, n, 1.5, kernel=kernel)
+                      * direction) * slab.dx
     assert abs(numeric) > 1e-3
     assert analytic == pytest.approx(numeric, rel=1e-6)
 
 
 def test_variational_capillary_leaves_the_binodal_alone(mean_field):
-    """A capillary force derived from E_cap cannot move the coexisting bulk densities (the
-    energy vanishes in a uniform bulk), where the paper's tensor moves the vapour at T = 0.9 by
+    """A capillary force derived from E_cap, with g the gradient of rhobar or of rho, cannot
+    move the coexisting bulk densities (the energy vanishes in a uniform bulk), where the paper's tensor moves the vapour at T = 0.9 by
     over 2 % (docs/phase_diagram.md, "Why M moves the vapour")."""
     T = 0.9
     exact = VanDerWaals().coexistence(T)
@@ -113,13 +115,15 @@ def test_variational_capillary_leaves_the_binodal_alone(mean_field):
     d = np.abs(slab.x - 60.0) - 24.0
     start = exact.rho_gas + (exact.rho_liquid - exact.rho_gas) * (1 - np.tanh(d / 3.0)) / 2
     bulk = {}
-    for capillary in ("variational", "paper"):
+    for capillary in ("variational", "variational_h", "paper"):
         n, residual, converged = mean_field.solve(slab, start, T, 1.0, 1.0, 200, capillary)
-        assert converged and residual < 1e-8
+        # (the h kernel's g, 15 grid cells to its h, stalls at max|a_x| ~ 3e-8 on this grid)
+        assert converged and residual < (1e-7 if capillary == "variational_h" else 1e-8)
         bulk[capillary] = mean_field.bulk_densities(slab, mean_field.fields(slab, n, 0.0)["rho"])
-    liquid, vapour = bulk["variational"]
-    assert liquid == pytest.approx(exact.rho_liquid, rel=1e-4)
-    assert vapour == pytest.approx(exact.rho_gas, rel=3e-4)
+    for capillary in ("variational", "variational_h"):
+        liquid, vapour = bulk[capillary]
+        assert liquid == pytest.approx(exact.rho_liquid, rel=1e-4)
+        assert vapour == pytest.approx(exact.rho_gas, rel=3e-4)
     assert bulk["paper"][1] < 0.98 * exact.rho_gas
 
 

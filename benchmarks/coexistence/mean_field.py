@@ -28,6 +28,10 @@ with mu_cap = dE_cap/dn and E_cap = int n M g^2 / (2 rhobar) dx (the continuum o
 sum_i m_i M |g_i|^2 / (2 rhobar_i), the engine's `capillary_form: energy`). E_cap vanishes in
 a uniform bulk, so in this limit the force cannot move the coexisting densities; the paper's
 C does.
+`--capillary variational_h` takes the same energy with g the gradient of rho (the h kernel)
+instead of rhobar (H): not in the engine; a smoothing of g over H rather than h is why the
+energy form widens the interface so little (docs/phase_diagram.md, "The M target with
+replicas").
 
     python benchmarks/coexistence/mean_field.py --temperatures 0.9 1.0 --M 0 1 [--length 160]
 
@@ -93,47 +97,55 @@ class Slab:
         return np.fft.irfft(1j * self.wavenumber * np.fft.rfft(f), self.N)
 
 
-def fields(slab: Slab, n: np.ndarray, M: float) -> dict[str, np.ndarray]:
-    """rho, rhobar and, for M > 0, g and L of the mass density n (each (N,))."""
+def fields(slab: Slab, n: np.ndarray, M: float, kernel: str = "H") -> dict[str, np.ndarray]:
+    """rho, rhobar and, for M > 0, g and L of the mass density n (each (N,)): the gradient
+    and Laplacian of the density of ``kernel`` ("H", the engine's: of rhobar; "h": of rho),
+    with that density as ``rho_g``."""
     Wh, _, _ = slab.spectra["h"]
-    WH, FH, KH = slab.spectra["H"]
+    WH, _, _ = slab.spectra["H"]
     out = {"rho": slab.conv(Wh, n), "rhobar": slab.conv(WH, n)}
     if M:
-        rhobar = out["rhobar"]
-        q = n / rhobar
-        out["g"] = rhobar * slab.conv(KH, q) - slab.conv(KH, q * rhobar)
-        out["L"] = 2 * (slab.conv(FH, q * rhobar) - rhobar * slab.conv(FH, q))
+        _, F, K = slab.spectra[kernel]
+        d = out["rhobar" if kernel == "H" else "rho"]
+        q = n / d
+        out["g"] = d * slab.conv(K, q) - slab.conv(K, q * d)
+        out["L"] = 2 * (slab.conv(F, q * d) - d * slab.conv(F, q))
+        out["rho_g"] = d
     return out
 
 
-def capillary_energy(slab: Slab, n: np.ndarray, M: float) -> float:
+def capillary_energy(slab: Slab, n: np.ndarray, M: float, kernel: str = "H") -> float:
     """E_cap = int n M g^2 / (2 rhobar) dx, the continuum of sum_i m_i M |g_i|^2 / (2 rhobar_i)
-    (energy per unit length of the slab in y)."""
-    f = fields(slab, n, M)
-    return float(np.sum(n * M * f["g"] ** 2 / (2 * f["rhobar"])) * slab.dx)
+    (energy per unit length of the slab in y); with ``kernel`` "h", g and the density of rho."""
+    f = fields(slab, n, M, kernel)
+    return float(np.sum(n * M * f["g"] ** 2 / (2 * f["rho_g"])) * slab.dx)
 
 
-def capillary_potential(slab: Slab, n: np.ndarray, M: float, f: dict | None = None) -> np.ndarray:
+def capillary_potential(slab: Slab, n: np.ndarray, M: float, f: dict | None = None,
+                        kernel: str = "H") -> np.ndarray:
     """mu_cap = dE_cap / dn(x) (N,), by the adjoints of the convolutions (W, F1 even, K odd:
     int f (K * h) = -int h (K * f)); with q rhobar = n, g = rhobar (K * q) - K * n. ``f``:
-    `fields` of n, when the caller has them."""
-    WH, _, KH = slab.spectra["H"]
-    f = f if f is not None else fields(slab, n, M)
-    rhobar, g = f["rhobar"], f["g"]
+    `fields` of n (of the same ``kernel``), when the caller has them."""
+    W, _, K = slab.spectra[kernel]
+    f = f if f is not None else fields(slab, n, M, kernel)
+    rhobar, g = f["rho_g"], f["g"]
     q = n / rhobar
     A = M * n * g / rhobar                                  # dE / dg
-    B = slab.conv(KH, A * rhobar)
-    via_rhobar = A * slab.conv(KH, q) + n * B / rhobar ** 2 - M * n * g ** 2 / (2 * rhobar ** 2)
-    direct = M * g ** 2 / (2 * rhobar) - B / rhobar + slab.conv(KH, A)
-    return direct + slab.conv(WH, via_rhobar)
+    B = slab.conv(K, A * rhobar)
+    via_rhobar = A * slab.conv(K, q) + n * B / rhobar ** 2 - M * n * g ** 2 / (2 * rhobar ** 2)
+    direct = M * g ** 2 / (2 * rhobar) - B / rhobar + slab.conv(K, A)
+    return direct + slab.conv(W, via_rhobar)
 
 
 def acceleration(slab: Slab, n: np.ndarray, T: float, M: float, capillary: str = "paper",
                  fluid: VanDerWaals = VanDerWaals()) -> np.ndarray:
     """a_x (N,) of the mass density n (N,) at rest and uniform temperature T. capillary:
     "paper", the tensor C of docs/equations.md carried by the H kernel; "variational", the
-    force -d mu_cap / dx of the energy E_cap instead (the engine's capillary_form: energy)."""
-    f = fields(slab, n, M)
+    force -d mu_cap / dx of the energy E_cap instead (the engine's capillary_form: energy);
+    "variational_h", the same energy with g the gradient of rho (kernel h), not of rhobar
+    (not in the engine)."""
+    kernel = "h" if capillary == "variational_h" else "H"
+    f = fields(slab, n, M, kernel)
     rho, rhobar = f["rho"], f["rhobar"]
     P_H = fluid.cohesive_pressure(rhobar)
     if M and capillary == "paper":
@@ -143,8 +155,8 @@ def acceleration(slab: Slab, n: np.ndarray, T: float, M: float, capillary: str =
                     (slab.spectra["H"][2], rhobar, P_H)):
         phi = P / d ** 2
         acc += phi * slab.conv(K, n) + slab.conv(K, n * phi)
-    if M and capillary == "variational":
-        acc -= slab.derivative(capillary_potential(slab, n, M, f))
+    if M and capillary != "paper":
+        acc -= slab.derivative(capillary_potential(slab, n, M, f, kernel))
     return acc
 
 
@@ -202,8 +214,10 @@ def main(argv=None) -> int:
     ap.add_argument("--wavelength", type=float, default=0.5,
                     help="the shortest wavelength of the density profile")
     ap.add_argument("--max-evaluations", type=int, default=200)
-    ap.add_argument("--capillary", choices=("paper", "variational"), default="paper",
-                    help="the capillary force: the paper's tensor C, or -d/dx dE_cap/dn")
+    ap.add_argument("--capillary", choices=("paper", "variational", "variational_h"),
+                    default="paper", help="the capillary force: the paper's tensor C, or "
+                    "-d/dx dE_cap/dn with g the gradient of rhobar (the engine's energy form) "
+                    "or of rho (variational_h)")
     args = ap.parse_args(argv)
     fluid = VanDerWaals()
     for T in args.temperatures:
