@@ -136,3 +136,16 @@ def test_interface_width_recovers_the_tanh_of_a_periodic_slab(mean_field):
     for w in (1.5, 4.0):
         rho = 0.12 + 0.5 * (1.3 - 0.12) * (1 + np.tanh(depth / w))
         assert mean_field.interface_width(slab, rho) == pytest.approx(w, rel=1e-6)
+
+
+def test_the_command_refuses_a_box_too_short_and_runs_an_auto_sized_one(mean_field, capsys):
+    """--length below 6 H: one line naming the field and its bound, exit 2; the auto box of
+    `vapour_0.7_k5.yaml` at T = 0.8 (53.1 at H = 6, 8.9 H) runs, converges and prints the
+    width."""
+    with pytest.raises(SystemExit) as exit_info:
+        mean_field.main(["--length", "30"])
+    assert exit_info.value.code == 2
+    assert "--length: got 30; allowed: >= 6 H = 36" in capsys.readouterr().err
+    assert mean_field.main(["--temperatures", "0.8", "--M", "0", "--length", "53.13725"]) == 0
+    line = capsys.readouterr().out.splitlines()[-1]
+    assert "width" in line and "NOT CONVERGED" not in line

@@ -55,6 +55,7 @@ from warpvdw.scenes.coexistence import interface_model, interface_model_jacobian
 
 SLAB_FRACTION = 0.4      # of the box that the liquid fills at the start
 BULK_FRACTION = 0.2      # the central part of each phase that the bulk means are taken over
+MIN_LENGTH = 6.0         # in H: the liquid's bulk part then lies ~H or more from its interfaces
 
 
 def projected_kernels(s: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -233,8 +234,9 @@ def main(argv=None) -> int:
     if not 2 * args.dx <= args.wavelength <= args.h:
         ap.error(f"--wavelength: got {args.wavelength:g}; allowed: 2 dx = {2 * args.dx:g} to "
                  f"h = {args.h:g}")
-    if not args.length >= 10 * args.H:
-        ap.error(f"--length: got {args.length:g}; allowed: >= 10 H = {10 * args.H:g}")
+    if not args.length >= MIN_LENGTH * args.H:
+        ap.error(f"--length: got {args.length:g}; allowed: >= {MIN_LENGTH:g} H = "
+                 f"{MIN_LENGTH * args.H:g}")
     slab = Slab(args.length, args.dx, args.h, args.H)
     print(f"h = {args.h}, H = {args.H}, box {args.length} (dx {slab.dx:.4g}, wavelengths >= "
           f"{args.wavelength}), capillary: {args.capillary}")
