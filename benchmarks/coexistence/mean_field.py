@@ -48,10 +48,10 @@ import argparse
 import time
 
 import numpy as np
-from scipy.optimize import curve_fit, least_squares
+from scipy.optimize import least_squares
 
 from warpvdw.eos import VanDerWaals
-from warpvdw.scenes.coexistence import interface_model, interface_model_jacobian
+from warpvdw.scenes.coexistence import fit_interface
 
 SLAB_FRACTION = 0.4      # of the box that the liquid fills at the start
 BULK_FRACTION = 0.2      # the central part of each phase that the bulk means are taken over
@@ -193,15 +193,14 @@ def bulk_densities(slab: Slab, rho: np.ndarray) -> tuple[float, float]:
 
 
 def interface_width(slab: Slab, rho: np.ndarray) -> float:
-    """w of `warpvdw.scenes.coexistence.interface_model` (the tanh the particles' fields are
-    fitted with) fitted to rho (N,) across the slab's interface at x = (1 + SLAB_FRACTION)
-    length / 2, over 95 % of each phase's half thickness on either side."""
+    """w of the particles' own interface fit (`warpvdw.scenes.coexistence.fit_interface`, one
+    grid cell a bin) to rho (N,) across the slab's interface at x = (1 + SLAB_FRACTION)
+    length / 2, over 95 % of each phase's half thickness on either side; NaN if it fails."""
     s = (1 + SLAB_FRACTION) * slab.length / 2 - slab.x          # distance into the liquid
     near = (s < 0.95 * SLAB_FRACTION * slab.length / 2) & \
         (s > -0.95 * (1 - SLAB_FRACTION) * slab.length / 2)
-    start = [rho.max(), rho.min(), 0.0, 1.0]
-    fit, _ = curve_fit(interface_model, s[near], rho[near], p0=start, jac=interface_model_jacobian)
-    return float(fit[3])
+    fit = fit_interface(s[near], rho[near], slab.dx)
+    return float("nan") if fit is None else fit[3]
 
 
 def main(argv=None) -> int:

@@ -327,6 +327,12 @@ def _fresh_start(block: _Block, device, on_batch, started):
     return batch, loop
 
 
+def _checkpoint_state(batch, loop: dict, observers) -> dict:
+    """What a `RunCheckpoint` keeps besides the batch: the loop state, the observers (put back
+    into the caller's by `_resume`) and the batch's step count (checked against the batch's)."""
+    return {**loop, "observers": observers, "step_count": batch.step_count}
+
+
 def _equilibrate(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_every: int, tick):
     """Run the equilibration steps still left (``loop["equilibration_left"]``: None once
     equilibrated, and absent in checkpoints from before it, which were all written in
@@ -344,7 +350,7 @@ def _equilibrate(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_e
         loop["equilibration_left"] = left
         if left > 0:
             with _timed(batch, loop["seconds"], "checkpoints"):
-                ckpt.save(batch, {**loop, "observers": observers, "step_count": batch.step_count})
+                ckpt.save(batch, _checkpoint_state(batch, loop, observers))
     batch.set_target_temperature(block.T_rep)
     batch.time = 0.0
     loop["equilibration_left"] = None
@@ -403,8 +409,7 @@ def _sample(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_every:
                 loop["next_sample"] = s + 1
                 with _timed(batch, seconds, "checkpoints"):
                     analyses.drain()
-                    ckpt.save(batch, {**loop, "observers": observers,
-                                      "step_count": batch.step_count})
+                    ckpt.save(batch, _checkpoint_state(batch, loop, observers))
         with _timed(batch, seconds, "sampling"):
             analyses.drain()
 
