@@ -293,6 +293,19 @@ def test_droplet_and_bubble(scene, T):
 
 
 # ---------------------------------------------------------------------------- the rule's edge
+def test_a_step_just_over_its_limit_prints_how_far_over():
+    """A step 3e-4 over the acoustic limit: the warning's numbers must differ where dt and the
+    limit do (at 4 digits both read 0.08709 and the ratio 1.00x, a warning that contradicts
+    itself), and a step 13 % over keeps the short form."""
+    ts = TimeStep(dt=0.087093, limiting="acoustic", limits={"acoustic": 0.087093},
+                  bounds={"acoustic": 0.174186})
+    message = check_time_step(0.087093 * 1.0003, ts)
+    assert "1.0003x the acoustic limit" in message
+    assert "dt = 0.0871191 exceeds" in message and "recommended 0.087093," in message
+    assert check_time_step(0.087093 * (1 + 1e-6), ts) is None     # float32 rounding: not over
+    assert "1.13x the acoustic limit" in check_time_step(0.087093 * 1.13, ts)
+
+
 def test_auto_step_is_stable_and_twice_it_is_caught():
     """The default quench (T 1.5 -> 0.8, h 2.5, H 5, eta 0.1, lambda 2, M 1): the auto step
     (conduction-limited) runs; twice it is flagged by check_time_step and, within 500 steps,

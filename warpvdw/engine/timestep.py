@@ -429,12 +429,16 @@ def check_time_step(dt: float, step, effects: Effects | None = None, *, safety: 
         return None
     order = sorted(over, key=over.get, reverse=True)
     worst = order[0]
-    parts = ", ".join(f"{k} (recommended {ts.limits[k]:.4g}, edge {ts.bounds[k]:.4g})" for k in order)
+    # enough digits that dt and the worst limit print apart (a step 1e-4 over reads 1.0001x)
+    digits = max(4, 2 - math.floor(math.log10(over[worst] - 1.0)))
+    parts = ", ".join(f"{k} (recommended {ts.limits[k]:.{digits}g}, edge {ts.bounds[k]:.4g})"
+                      for k in order)
     edge = ts.bounds[worst]
     verdict = ("beyond the calibrated stability edge: expect the replicas to blow up and be frozen"
                if dt >= edge * (1.0 - 1e-9) else "inside the calibrated edge but without the safety margin")
-    return (f"dt = {dt:.4g} exceeds the recommended step of {parts}: {dt / ts.limits[worst]:.2f}x "
-            f"the {worst} limit (safety {ts.safety:g}), {verdict}; use dt <= {ts.dt:.4g}")
+    return (f"dt = {dt:.{digits}g} exceeds the recommended step of {parts}: "
+            f"{over[worst]:.{digits - 2}f}x the {worst} limit (safety {ts.safety:g}), {verdict}; "
+            f"use dt <= {ts.dt:.{digits}g}")
 
 
 def apply_time_step(batch, dt="auto", safety: float = SAFETY, *, warn: bool = True,
