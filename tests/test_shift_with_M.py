@@ -191,3 +191,45 @@ def test_joined_shift_pairs_two_sweeps_as_one_and_refuses_what_does_not_pair(tmp
         assert script.main(args) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and words in err
+
+
+def test_join_tables_gives_welchs_test_of_two_reports_and_refuses_what_does_not_join(
+        tmp_path, capsys):
+    """benchmarks/coexistence/joined_shift.py --unpaired (`join_tables`): M = 0 of one report's
+    coexistence table against M = 1 of another's gives Welch's test of the two tables' means
+    (scipy's, from the summary statistics); a table holding the reference M too, or other
+    temperatures, gets one line naming what, exit 2."""
+    import pandas as pd
+    from conftest import load_script
+
+    def report(name, M, liquid, gas, err, n, T=(0.8,)):
+        d = tmp_path / name
+        d.mkdir()
+        rows = dict(temperature=list(T), M=[M] * len(T), rho_liquid=liquid, rho_liquid_err=err,
+                    n_ok=n, rho_gas=gas, rho_gas_err=err, n_vapour_resolved=n)
+        pd.DataFrame(rows).to_csv(d / "coexistence.csv", index=False)
+        pd.DataFrame(columns=["M"]).to_csv(d / "critical_point.csv", index=False)
+        return str(d)
+
+    zero = report("zero", 0.0, 1.45431, 0.07324, 0.00011, 2)
+    one = report("one", 1.0, 1.45300, 0.07200, 0.00020, 3)
+    script = load_script("benchmarks/coexistence/joined_shift.py")
+    out = tmp_path / "joined.csv"
+    assert script.main(["--unpaired", zero, one, "--out", str(out)]) == 0
+    row = pd.read_csv(out).set_index("M").loc[1.0]
+    for name, x0, x1 in (("rho_liquid", 1.45431, 1.45300), ("rho_gas", 0.07324, 0.07200)):
+        ref = ttest_ind_from_stats(x1, 0.00020 * np.sqrt(3), 3, x0, 0.00011 * np.sqrt(2), 2,
+                                   equal_var=False)
+        assert row[name + "_shift"] == pytest.approx(x1 - x0, rel=1e-9)
+        assert row[name + "_shift_err"] == pytest.approx(np.hypot(0.00011, 0.00020), rel=1e-9)
+        assert row[name + "_shift_p_value"] == pytest.approx(ref.pvalue, rel=1e-9)
+        assert row[name + "_shift_verdict"] == ("beyond_errors" if ref.pvalue < SIGNIFICANCE
+                                                else "within_errors")
+    capsys.readouterr()
+    also_zero = report("also_zero", 0.0, 1.4530, 0.0720, 0.0002, 3)
+    hotter = report("hotter", 1.0, 1.4530, 0.0720, 0.0002, 3, T=(0.9,))
+    for args, words in (([zero, also_zero], "M = 0 is in both tables"),
+                        ([zero, hotter], "allowed: the same temperatures")):
+        assert script.main(["--unpaired", *args]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and words in err

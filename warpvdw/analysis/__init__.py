@@ -6,7 +6,8 @@ refusal, interface and thermal summaries, figures, and the report.
     critical  estimate_critical_point / critical_point_fits (refused where the data cannot
               support a fit)
     shift_with_M  shift_with_M: whether M moves the bulk densities beyond their errors;
-              pair_sweeps, the reference M of one sweep against the M of another
+              pair_sweeps (join_tables), the reference M of one sweep (coexistence table)
+              against the M of another
     figures   phase diagram, histograms, width against M, tension
     report    analyze: every table, figure, derived.nc, summary.txt and report.md
 """
@@ -17,7 +18,7 @@ from warpvdw.analysis.critical import (
                                      estimate_critical_point,
 )
 from warpvdw.analysis.report import analyze, format_estimate, summary_lines
-from warpvdw.analysis.shift_with_M import pair_sweeps, shift_with_M
+from warpvdw.analysis.shift_with_M import join_tables, pair_sweeps, shift_with_M
 from warpvdw.analysis.tables import (
                                      STATUS_VALUES,
                                      VAPOUR_RESOLUTION,
@@ -36,5 +37,5 @@ from warpvdw.analysis.tables import (
 __all__ = ["STATUS_VALUES", "VAPOUR_RESOLUTION", "VAPOUR_STATUS_VALUES", "CriticalPointFit",
            "analyze", "coexistence_table", "critical_point_fits", "estimate_critical_point",
            "exact_binodal", "exact_critical_point", "exact_spinodal", "fit_interface_width",
-           "format_estimate", "histogram_peaks", "interface_table", "mean_histogram",
-           "pair_sweeps", "shift_with_M", "summary_lines", "thermal_summary"]
+           "format_estimate", "histogram_peaks", "interface_table", "join_tables",
+           "mean_histogram", "pair_sweeps", "shift_with_M", "summary_lines", "thermal_summary"]

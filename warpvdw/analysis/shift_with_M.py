@@ -48,7 +48,7 @@ from warpvdw.analysis.tables import (
 )
 
 __all__ = ["MIN_REPLICAS", "PHASES", "SIGNIFICANCE", "VARIABLES", "VERDICTS", "beyond_errors",
-           "n_tested", "paired_lazy", "pair_sweeps", "shift_with_M"]
+           "join_tables", "n_tested", "paired_lazy", "pair_sweeps", "shift_with_M"]
 
 #: A shift with a two-sided p-value below this is beyond the errors.
 SIGNIFICANCE = 0.05
@@ -215,10 +215,7 @@ def pair_sweeps(reference: xr.Dataset, other: xr.Dataset) -> xr.Dataset:
         ValueError: one line naming what does not pair (the reference M also in ``other``,
             other replicas or seeds, other temperatures).
     """
-    M_ref = reference_M(reference["M"].values)
-    if M_ref in other["M"].values:
-        raise ValueError(f"other: M = {M_ref:g} is in both sweeps; allowed: the other sweep "
-                         "without the reference M")
+    M_ref = _refuse_overlap_or_other_temperatures(reference, other, "sweeps")
 
     def seeds(ds):
         return ds["seed"].isel(temperature=0, M=0).values.tolist() if "seed" in ds else None
@@ -226,12 +223,41 @@ def pair_sweeps(reference: xr.Dataset, other: xr.Dataset) -> xr.Dataset:
     if reference.sizes[REPLICA] != other.sizes[REPLICA] or seeds(reference) != seeds(other):
         raise ValueError("other: the replicas do not pair (different replica counts or seeds); "
                          "allowed: the same replicas and seeds")
+    return xr.concat([reference.sel(M=[M_ref])[list(VARIABLES)], other[list(VARIABLES)]], "M",
+                     join="exact")
+
+
+def _refuse_overlap_or_other_temperatures(reference, other, what: str) -> float:
+    """The reference M of ``reference``; ValueError where it is also in ``other`` or the
+    two do not have the same temperatures (``what``: 'sweeps' or 'tables')."""
+    M_ref = reference_M(reference["M"].values)
+    if M_ref in other["M"].values:
+        raise ValueError(f"other: M = {M_ref:g} is in both {what}; allowed: the other "
+                         f"{what[:-1]} without the reference M")
     temps, ref_temps = other["temperature"].values, reference["temperature"].values
     if not np.array_equal(temps, ref_temps):
         raise ValueError(f"other: temperatures {temps.tolist()}, the reference's "
                          f"{ref_temps.tolist()}; allowed: the same temperatures")
-    return xr.concat([reference.sel(M=[M_ref])[list(VARIABLES)], other[list(VARIABLES)]], "M",
-                     join="exact")
+    return M_ref
+
+
+def join_tables(reference: xr.Dataset, other: xr.Dataset) -> xr.Dataset:
+    """The smallest M of the coexistence table ``reference`` joined along M with every M of
+    the table ``other`` (both over (temperature, M), as `coexistence_table` gives them or
+    `warpvdw.analysis.report.read_tables` reads them back), for Welch's unpaired test of
+    `shift_with_M` between two runs whose replicas do not pair: other boxes (each run's
+    ``n_particles: auto`` sized for its own M) or other seeds.
+
+    Returns:
+        A dataset over (temperature, M) of the densities, their ``_err`` and the counts of
+        replicas whose phase is a result (`PHASES`), the reference M first.
+    Raises:
+        ValueError: one line naming what does not join (the reference M also in ``other``,
+            other temperatures).
+    """
+    M_ref = _refuse_overlap_or_other_temperatures(reference, other, "tables")
+    names = [v for name, count, _ in PHASES for v in (name, name + "_err", count)]
+    return xr.concat([reference.sel(M=[M_ref])[names], other[names]], "M", join="exact")
 
 
 def n_tested(shifts: xr.Dataset | None) -> int:
