@@ -126,7 +126,8 @@ def main(argv=None) -> int:
             analyses.submit(batch, 0)
 
     rows[f"fields, {names}"] = in_process
-    pool = FieldAnalyses(fields, args.analysis_workers) if args.analysis_workers else None
+    pool = (FieldAnalyses(fields, args.analysis_workers).__enter__() if args.analysis_workers
+            else None)
     if pool is not None:
         # the submitted samples are let go, not waited for (the next row's warm-up waits for
         # what they left in the workers' queue)

@@ -62,6 +62,12 @@ def device():
     return "cpu"
 
 
+def hashgrid_mode(dim: int) -> str:
+    """The neighbour mode of Warp's HashGrid in ``dim`` dimensions (``"auto"`` is the cell list,
+    tested on its own)."""
+    return "zplanes" if dim == 2 else "groups"
+
+
 def random_configuration(rng, n_replicas, n, box, speed=0.3, u_range=(0.2, 1.0)):
     """Random positions (R, N, d) uniformly in the box, Gaussian velocities and random u."""
     box = np.asarray(box, dtype=float)

@@ -239,3 +239,22 @@ def test_a_batch_checks_its_cell_keys_at_start_where_it_sorts_with_a_cell_order(
         _batch(100, mode="zplanes")
     assert _batch(0, mode="zplanes").grid._cell_order is None
     assert _batch(100, mode="cells").grid._cell_order is None
+
+
+def test_in_original_order_is_the_host_scatter_of_every_array_kind():
+    """out[particle_id[i]] = a[i] on the device, for scalars, vectors and matrices."""
+    import warp as wp
+
+    from warpvdw.engine.cell_order import in_original_order
+
+    rng = np.random.default_rng(7)
+    n = 257
+    pid = rng.permutation(n).astype(np.int32)
+    for dtype, shape in ((wp.float32, (n,)), (wp.vec2, (n, 2)), (wp.mat22d, (n, 2, 2))):
+        values = rng.random(shape)
+        a = wp.array(values, dtype=dtype, device="cpu")
+        want = np.empty_like(values)
+        want[pid] = values
+        got = in_original_order(a, wp.array(pid, dtype=wp.int32, device="cpu")).numpy()
+        np.testing.assert_array_equal(got, want.astype(got.dtype))
+        assert not np.array_equal(got, values.astype(got.dtype))   # it did reorder

@@ -85,6 +85,20 @@ def test_rows_are_the_functions_of_each_replicas_field_in_sample_order():
         assert np.isfinite(np.concatenate(quench.raw)).all()
 
 
+def test_the_workers_start_on_entry_and_a_submit_outside_the_block_is_refused():
+    """Entering starts every worker (before any sample: their start overlaps the batch's
+    build); a pool that was left cannot take samples."""
+    import multiprocessing
+
+    batch = _batch("slab", SLAB, [0.8], [0])
+    before = set(multiprocessing.active_children())
+    pool = FieldAnalyses([CoexistenceObserver("slab", SLAB)], 2)
+    with pool:
+        assert len(set(multiprocessing.active_children()) - before) == 2
+    with pytest.raises(RuntimeError, match="outside its `with` block"):
+        pool.submit(batch, 0)
+
+
 def test_a_pool_run_equals_the_in_process_run_bit_for_bit():
     alone = run_scene("slab", SLAB, n_replicas=2, device="cpu")
     pooled = run_scene("slab", dataclasses.replace(SLAB, analysis_workers=2), n_replicas=2,

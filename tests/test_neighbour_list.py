@@ -5,12 +5,12 @@ overflow its capacity, and its capacity covers a fluid at close packing."""
 
 import numpy as np
 import pytest
-from conftest import load_script
+from conftest import hashgrid_mode, load_script
 from test_rates_vs_reference import CASES, configuration
 
 from warpvdw import Batch, Effects, Physics
 from warpvdw.engine.neighbour_list import NeighbourList, list_capacity
-from warpvdw.engine.neighbours import default_mode, search_functions
+from warpvdw.engine.neighbours import search_functions
 
 # tensor stress (the list reaches the largest support) and fused cohesion (it reaches h)
 TENSOR_CASES = ["repulsive", "capillary", "viscosity", "all", "all_adaptive"]
@@ -62,8 +62,8 @@ def test_list_holds_exactly_the_pairs_within_the_support(dim, case, mode):
 
 
 def grid_mode(mode, dim):
-    """"hashgrid": the GPU default (Warp's HashGrid), else the mode itself."""
-    return default_mode(dim, is_cpu=False) if mode == "hashgrid" else mode
+    """"hashgrid": Warp's HashGrid, else the mode itself."""
+    return hashgrid_mode(dim) if mode == "hashgrid" else mode
 
 
 def _thread_particles(batch):

@@ -3,10 +3,10 @@
 
 import numpy as np
 import pytest
+from conftest import hashgrid_mode
 from reference_numpy import reference_rates
 
 from warpvdw import Batch, Effects, Physics
-from warpvdw.engine.neighbours import default_mode
 
 COEFFICIENTS = dict(eta=0.4, eta_v=0.15, conductivity=0.3, alpha=0.8, beta=0.6,
                     core_strength=0.4, core_radius=1.1)
@@ -75,9 +75,9 @@ def compare(got, want, what, tol):
 
 
 def run_case(dim, case, precision, mode=None, neighbour_list=True):
-    """``mode``: the neighbour mode; by default the GPU's (Warp's HashGrid; on this CPU "auto"
-    would be the cell list, tested on its own below)."""
-    mode = mode or default_mode(dim, is_cpu=False)
+    """``mode``: the neighbour mode; by default Warp's HashGrid ("auto" is the cell list,
+    tested on its own below)."""
+    mode = mode or hashgrid_mode(dim)
     phys_over, eff_over, extra = CASES[case]
     h, H = (2.5, 5.0) if dim == 2 else (2.0, 4.0)
     if case.endswith("adaptive") or case == "adaptive_h":

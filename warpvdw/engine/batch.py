@@ -21,13 +21,13 @@ import functools
 import numpy as np
 import warp as wp
 
-from warpvdw.engine.cell_order import permute
+from warpvdw.engine.cell_order import in_original_order, permute
 from warpvdw.engine.conduction_split import ConductionSplit
 from warpvdw.engine.device import resolve_device
 from warpvdw.engine.health import health_kernel
 from warpvdw.engine.integrators import INTEGRATORS, make_integrator
 from warpvdw.engine.neighbour_list import NeighbourList, list_capacity
-from warpvdw.engine.neighbours import NeighbourGrid, default_mode
+from warpvdw.engine.neighbours import DEFAULT_MODE, NeighbourGrid
 from warpvdw.engine.passes import RATE_FIELDS, STATUS_REASONS, make_rate_kernels
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.engine.reductions import ReplicaSum
@@ -88,8 +88,7 @@ class Batch:
         precision: ``"float32"`` or ``"float64"``.
         neighbour_mode: ``"groups"``, ``"zplanes"`` (2D only), ``"cells"`` (a cell list of
             cells half the largest support wide, 5^d of them a query) or ``"auto"``
-            (`warpvdw.engine.neighbours.default_mode`: cells on a CPU; on a GPU zplanes in 2D,
-            measured 1.4-1.8x faster than groups on an H100 (BENCHMARKS.md), groups in 3D).
+            (`warpvdw.engine.neighbours.DEFAULT_MODE`: cells).
             The rates are the same but for the order of their sums.
         graph_capture: record one step as a CUDA graph and replay it (fewer launches; default:
             on for CUDA devices, off on the CPU). The trajectory is the same either way.
@@ -147,7 +146,7 @@ class Batch:
         self.step_count = 0
         self.time = 0.0
         if neighbour_mode == "auto":
-            neighbour_mode = default_mode(d, wp.get_device(dev).is_cpu)
+            neighbour_mode = DEFAULT_MODE
         self.neighbour_mode = neighbour_mode
 
         #: conduction split off and super-time-stepped (warpvdw.engine.conduction_split)
@@ -339,7 +338,7 @@ class Batch:
         (E_cap of each replica; zero unless capillary_energy is on)."""
         self.rates(self.x, self.v, self.u)
         self.integrator.invalidate()
-        read = self.particle_reader()
+        read = self.particle_array
         out = {"rho": read(self.rho), "rhobar": read(self.rhobar),
                "temperature": read(self.temperature), "sound_speed": read(self.sound_speed),
                "dvdt": read(self.dvdt), "dudt": read(self.dudt)}
@@ -467,27 +466,21 @@ class Batch:
         """Current state as float64 NumPy arrays: positions, velocities (R, N, d);
         internal_energy, masses, density, cohesive_density, temperature (R, N) (the last three
         from the latest rate evaluation)."""
-        read = self.particle_reader()
+        read = self.particle_array
         return {"positions": read(self.x), "velocities": read(self.v),
                 "internal_energy": read(self.u), "masses": read(self.mass),
                 "density": read(self.rho), "cohesive_density": read(self.rhobar),
                 "temperature": read(self.temperature)}
 
-    def particle_array(self, a: wp.array, particle_id: np.ndarray | None = None) -> np.ndarray:
-        """A float64 host copy of the per-particle device array ``a`` ((R N,) of scalars,
-        vectors or matrices), shaped (R, N, ...), with the particles in their original order
-        (the order they were given in, whatever order they are stored in). ``particle_id``: a
-        host copy of `particle_id` to reuse across several reads of the same step."""
-        values = a.numpy().astype(float)
-        out = np.empty_like(values)
-        out[self.particle_id.numpy() if particle_id is None else particle_id] = values
-        return out.reshape((self.n_replicas, self.n_per_replica) + values.shape[1:])
-
-    def particle_reader(self):
-        """``read(a)``: `particle_array` with `particle_id` copied to the host once, for several
-        arrays of the same step."""
-        pid = self.particle_id.numpy()
-        return lambda a: self.particle_array(a, pid)
+    def particle_array(self, a: wp.array, dtype=float) -> np.ndarray:
+        """A host copy of the per-particle device array ``a`` ((R N,) of scalars, vectors or
+        matrices) as ``dtype`` (None: the device array's own), shaped (R, N, ...), with the
+        particles in their original order (the order they were given in, whatever order they
+        are stored in: reordered on the device, `warpvdw.engine.cell_order.in_original_order`)."""
+        values = in_original_order(a, self.particle_id).numpy()
+        if dtype is not None:
+            values = values.astype(dtype)
+        return values.reshape((self.n_replicas, self.n_per_replica) + values.shape[1:])
 
     def _to_storage(self, values) -> np.ndarray:
         """(R N, ...) rows of an (R, N, ...) original-order array, in the storage order."""

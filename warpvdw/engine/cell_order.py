@@ -29,6 +29,22 @@ def _gather(src: wp.array(dtype=Any), order: wp.array(dtype=wp.int32), dst: wp.a
     dst[i] = src[order[i]]
 
 
+@wp.kernel(enable_backward=False)
+def _scatter(src: wp.array(dtype=Any), particle_id: wp.array(dtype=wp.int32),
+             dst: wp.array(dtype=Any)):
+    i = wp.tid()
+    dst[particle_id[i]] = src[i]
+
+
+def in_original_order(a: wp.array, particle_id: wp.array) -> wp.array:
+    """A new device array holding ``a`` ((R N,) in the storage order) in the particles'
+    original order: ``out[particle_id[i]] = a[i]``, so that a host copy needs no reordering
+    (a random scatter on the host costs ~60 ms for 2^20 positions; on a GPU this is ~0.02 ms)."""
+    out = wp.empty_like(a)
+    wp.launch(_scatter, a.shape[0], inputs=[a, particle_id, out], device=a.device)
+    return out
+
+
 @functools.lru_cache(maxsize=None)
 def cell_key_kernel(dim: int, scalar):
     """Kernel writing each particle's replica-major, row-major cell key and its own index."""

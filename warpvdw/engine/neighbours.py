@@ -15,12 +15,12 @@ The modes (`NEIGHBOUR_MODES`):
   only visits that replica's points (a binary search of each cell's points for the group);
 - ``"zplanes"`` (2D only): the HashGrid, cells r_max wide; replica r sits on grid z-plane
   2r + 1/2 of a grid with 2R z cells, so a query of radius <= 1 cell never reaches a
-  neighbouring replica's plane (the 2D default on a GPU, `default_mode`);
+  neighbouring replica's plane;
 - ``"cells"`` (any dimension): a cell list of this module, cells r_max / 2 wide
   (`CELLS_PER_SUPPORT`): the particles are sorted by (replica, cell) with a radix sort and each
   cell's range found by `cell_starts`, and a query visits 5^d cells of its own replica, 6.25 r^2
   of area in 2D for the 9 r^2 of 3 x 3 cells r wide (about 30 % fewer candidates, 42 % in 3D),
-  reading each row of them as one contiguous range (the default on a CPU);
+  reading each row of them as one contiguous range (the default, `DEFAULT_MODE`);
   Warp's HashGrid cannot do this for a batch: its query box is as deep in the replica axis as
   it is wide (`benchmarks/gpu/cell_width.py`).
 
@@ -42,13 +42,10 @@ NEIGHBOUR_MODES = ("groups", "zplanes", "cells")
 CELLS_PER_SUPPORT = 2
 
 
-def default_mode(dim: int, is_cpu: bool) -> str:
-    """The mode ``"auto"`` stands for: the cell list on a CPU (measured faster there in 2D and
-    3D, BENCHMARKS.md); on a GPU Warp's HashGrid, ``"zplanes"`` in 2D and ``"groups"`` in 3D
-    (measured on an H100; the cell list is not yet measured on a GPU)."""
-    if is_cpu:
-        return "cells"
-    return "zplanes" if dim == 2 else "groups"
+#: The mode ``"auto"`` stands for: the cell list, faster than Warp's HashGrid on a CPU core and
+#: on an H100 in 2D (1.16x ``zplanes`` for the full set at 256 x 4096, 1.36x for cohesion
+#: alone) and in 3D (1.66x and 2.79x ``groups`` at 64 x 4096; BENCHMARKS.md).
+DEFAULT_MODE = "cells"
 
 
 @functools.lru_cache(maxsize=None)

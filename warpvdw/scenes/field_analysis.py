@@ -72,15 +72,22 @@ def analyse_replicas(positions, masses, box, h: float, spectrum: bool, functions
     """Every function of ``functions`` applied to the field of each replica (run in a worker).
 
     Args:
-        positions: (k, N, d) positions of k running replicas; masses: (k, N).
+        positions: (k, N, d) positions of k running replicas; masses: (k, N) (float32 or
+            float64; widened exactly to float64, as `Batch.state` gives them in the runner).
         box: (d,) box lengths; h: the field's kernel support radius.
         spectrum: compute the shot-noise power too (`grid_density`).
         functions: field functions f(field, cell, shot).
     Returns:
         k lists, one row per function.
     """
-    return [_apply(functions, replica_field(x, m, box, h, spectrum))
+    return [_apply(functions, replica_field(np.asarray(x, float), np.asarray(m, float), box, h,
+                                            spectrum))
             for x, m in zip(positions, masses)]
+
+
+def _worker_ready() -> None:
+    """A worker's initializer (and warm-up task): nothing to do, but unpickling it imports this
+    module and the analyses' own imports in the worker."""
 
 
 def _apply(functions, field) -> list:
@@ -97,8 +104,10 @@ class FieldAnalyses:
         observers: the field observers (`is_field_observer`).
         workers: worker processes (0: in this process).
 
-    Use as a context manager; `drain` before anything reads the observers (a checkpoint, the
-    dataset)."""
+    Use as a context manager: entering starts the workers, each of which imports this module
+    once, so that they are ready by the first sample when entered before the batch is built
+    (their start-up, ~1-2 s, then overlaps the build and the equilibration); `drain` before
+    anything reads the observers (a checkpoint, the dataset)."""
 
     def __init__(self, observers, workers: int):
         self.observers = list(observers)
@@ -108,6 +117,12 @@ class FieldAnalyses:
         self._pending = deque()     # (index, R, [(replicas, future), ...]) in sample order
 
     def __enter__(self):
+        if self.workers and self._pool is None:
+            # spawned, not forked: the parent holds a CUDA context and threads
+            self._pool = ProcessPoolExecutor(self.workers, initializer=_worker_ready,
+                                             mp_context=multiprocessing.get_context("spawn"))
+            for _ in range(self.workers):   # the pool spawns a worker for each task in wait
+                self._pool.submit(_worker_ready)
         return self
 
     def __exit__(self, exc_type, *exc):
@@ -130,11 +145,11 @@ class FieldAnalyses:
             self._hand_out(index, rows)
             return
         if self._pool is None:
-            # spawned, not forked: the parent holds a CUDA context and threads
-            self._pool = ProcessPoolExecutor(self.workers,
-                                             mp_context=multiprocessing.get_context("spawn"))
-        read = batch.particle_reader()          # what Batch.state() reads, but these two
-        x, m = read(batch.x), read(batch.mass)
+            raise RuntimeError("FieldAnalyses.submit outside its `with` block")
+        # shipped as stored (float32 in single precision: half the bytes); analyse_replicas
+        # widens them exactly, so the rows are those of the runner's own float64 copy
+        x = batch.particle_array(batch.x, dtype=None)
+        m = batch.particle_array(batch.mass, dtype=None)
         running = np.flatnonzero(running_replicas(batch, x))
         box = np.asarray(batch.box, float)
         tasks = []

@@ -476,7 +476,7 @@ def _batch_arrays(batch) -> dict:
     st = batch.state()
     out = dict(st)
     tensor = batch.effects.tensor_stress
-    read = batch.particle_reader()
+    read = batch.particle_array
     out["stress_h"] = read(batch.stress_h).reshape((R, N, d, d) if tensor else (R, N))
     if batch.effects.cohesion:
         out["stress_H"] = read(batch.stress_H).reshape((R, N, d, d) if tensor else (R, N))

@@ -77,8 +77,8 @@ class SceneParameters:
         cell_order_every: steps between sorts of each replica's particles into cell order, for
             contiguous neighbour gathers (`warpvdw.engine.cell_order`; 0: never). The
             trajectory is the same but for rounding.
-        neighbour_mode: the neighbour search, "auto" (the cell list on a CPU, Warp's HashGrid
-            on a GPU: `warpvdw.engine.neighbours.default_mode`), "groups", "zplanes" (2D only)
+        neighbour_mode: the neighbour search, "auto" (the cell list:
+            `warpvdw.engine.neighbours.DEFAULT_MODE`), "groups", "zplanes" (2D only)
             or "cells" (a cell list of cells half the largest support wide). The trajectory is
             the same but for rounding.
         analysis_workers: worker processes that analyse each sample's density fields while

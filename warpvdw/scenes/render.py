@@ -519,8 +519,7 @@ class FrameRecorder:
         r = self.replica
         field = render_batch_density(batch, r, renderer=self._renderer)
         hist = device_density_histogram(batch.rho, batch.replica, batch.n_replicas, self.edges)[r]
-        read = batch.particle_reader()
-        T_i, m_i = read(batch.temperature)[r], read(batch.mass)[r]
+        T_i, m_i = batch.particle_array(batch.temperature)[r], batch.particle_array(batch.mass)[r]
         mean_T = float(np.sum(m_i * T_i) / np.sum(m_i))
         T = float(batch.target_temperature[r])
         self.out_dir.mkdir(parents=True, exist_ok=True)

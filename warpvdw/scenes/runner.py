@@ -31,6 +31,7 @@ import xarray as xr
 
 from warpvdw.engine.batch import Batch
 from warpvdw.engine.checkpoint import load_checkpoint, save_checkpoint
+from warpvdw.engine.device import resolve_device
 from warpvdw.engine.timestep import apply_time_step
 from warpvdw.io import atomic_path
 from warpvdw.progress import progress_bar
@@ -175,17 +176,22 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     ckpt = RunCheckpoint(checkpoint) if checkpoint is not None else None
     bar = _progress(progress, params.equilibration_steps + params.steps, f"{scene} x{block.size}")
     tick = (lambda b: bar.update(1)) if bar is not None else None
-    resumed = _resume(ckpt, device, observers)
-    if resumed is not None:
-        batch, loop = resumed
-        if bar is not None:
-            bar.update(batch.step_count)
-        if on_batch is not None:
-            on_batch(batch)
-    else:
-        batch, loop = _fresh_start(block, device, on_batch, started)
-    _equilibrate(block, batch, loop, observers, ckpt, checkpoint_every, tick)
-    _sample(block, batch, loop, observers, ckpt, checkpoint_every, tick)
+    device = resolve_device(device)
+    field_observers = [obs for obs in observers if is_field_observer(obs)]
+    # the analyses' workers start first, so that they are ready by the first sample
+    with FieldAnalyses(field_observers, analysis_workers(params.analysis_workers, device)) \
+            as analyses:
+        resumed = _resume(ckpt, device, observers)
+        if resumed is not None:
+            batch, loop = resumed
+            if bar is not None:
+                bar.update(batch.step_count)
+            if on_batch is not None:
+                on_batch(batch)
+        else:
+            batch, loop = _fresh_start(block, device, on_batch, started)
+        _equilibrate(block, batch, loop, observers, ckpt, checkpoint_every, tick)
+        _sample(block, batch, loop, observers, analyses, ckpt, checkpoint_every, tick)
     if bar is not None:
         bar.close()
     ds, unstable = _dataset(block, batch, loop, observers)
@@ -376,42 +382,41 @@ class _timed:
         self.seconds[self.phase] += time.perf_counter() - self.t0
 
 
-def _sample(block: _Block, batch, loop: dict, observers, ckpt, checkpoint_every: int, tick):
-    """Run the production steps sample by sample: energies, observers, the histogram over the
-    averaging window, and a checkpoint every ``checkpoint_every`` samples."""
+def _sample(block: _Block, batch, loop: dict, observers, analyses: FieldAnalyses, ckpt,
+            checkpoint_every: int, tick):
+    """Run the production steps sample by sample: energies, observers (the field observers'
+    through ``analyses``), the histogram over the averaging window, and a checkpoint every
+    ``checkpoint_every`` samples."""
     params = block.params
     n_samples = block.n_samples
     window_start = averaging_window_start(n_samples)
     series, times, hist_sum = loop["series"], loop["times"], loop["hist_sum"]
     seconds = loop.setdefault("seconds", dict.fromkeys(PHASES, 0.0))
-    field_observers = [obs for obs in observers if is_field_observer(obs)]
     others = [obs for obs in observers if not is_field_observer(obs)]
-    workers = analysis_workers(params.analysis_workers, batch.device)
-    with FieldAnalyses(field_observers, workers) as analyses:
-        for s in range(loop["next_sample"], n_samples):
-            if s > 0:
-                with _timed(batch, seconds, "production_steps"):
-                    batch.step(params.sample_every, callback=tick)
-            with _timed(batch, seconds, "sampling"):
-                e = batch.energies()
-                times[s] = batch.time
-                for name in SERIES:
-                    series[name][:, s] = e[_ENERGY_KEY[name]]
-                for obs in others:
-                    obs.sample(batch, s, batch.time)
-                analyses.submit(batch, s)
-                if s >= window_start:
-                    hist_sum += device_density_histogram(batch.rho, batch.replica,
-                                                         batch.n_replicas, block.edges)
-                    loop["n_hist"] += 1
-            if ckpt is not None and checkpoint_every and (s + 1) % checkpoint_every == 0 \
-                    and s + 1 < n_samples:
-                loop["next_sample"] = s + 1
-                with _timed(batch, seconds, "checkpoints"):
-                    analyses.drain()
-                    ckpt.save(batch, _checkpoint_state(batch, loop, observers))
+    for s in range(loop["next_sample"], n_samples):
+        if s > 0:
+            with _timed(batch, seconds, "production_steps"):
+                batch.step(params.sample_every, callback=tick)
         with _timed(batch, seconds, "sampling"):
-            analyses.drain()
+            e = batch.energies()
+            times[s] = batch.time
+            for name in SERIES:
+                series[name][:, s] = e[_ENERGY_KEY[name]]
+            for obs in others:
+                obs.sample(batch, s, batch.time)
+            analyses.submit(batch, s)
+            if s >= window_start:
+                hist_sum += device_density_histogram(batch.rho, batch.replica,
+                                                     batch.n_replicas, block.edges)
+                loop["n_hist"] += 1
+        if ckpt is not None and checkpoint_every and (s + 1) % checkpoint_every == 0 \
+                and s + 1 < n_samples:
+            loop["next_sample"] = s + 1
+            with _timed(batch, seconds, "checkpoints"):
+                analyses.drain()
+                ckpt.save(batch, _checkpoint_state(batch, loop, observers))
+    with _timed(batch, seconds, "sampling"):
+        analyses.drain()
 
 
 def _dataset(block: _Block, batch, loop: dict, observers):

@@ -24,7 +24,7 @@ import numpy as np
 
 from warpvdw.engine.batch import Batch
 from warpvdw.engine.device import device_description, resolve_device
-from warpvdw.engine.neighbours import NEIGHBOUR_MODES, default_mode
+from warpvdw.engine.neighbours import DEFAULT_MODE, NEIGHBOUR_MODES
 from warpvdw.engine.physics import Effects, Physics
 from warpvdw.scenes.initial import _lattice
 from warpvdw.scenes.parameters import SceneParameters
@@ -170,8 +170,7 @@ def main(argv=None) -> int:
     parser.add_argument("--integrators", nargs="+", choices=["verlet", "rk4"], default=["verlet"])
     parser.add_argument("--precisions", nargs="+", choices=["float32", "float64"], default=["float32"])
     parser.add_argument("--neighbour-modes", nargs="+", choices=list(NEIGHBOUR_MODES),
-                        help="default Warp's HashGrid, zplanes in 2D, groups in 3D (Batch's auto on "
-                             "a GPU, whatever the device, so rows compare across devices)")
+                        help="default: Batch's auto (cells)")
     parser.add_argument("--dim", type=int, choices=[2, 3], default=2,
                         help="spatial dimension (default 2; in 3D --mean-densities are per "
                              "unit volume)")
@@ -200,7 +199,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="append JSON lines here")
     args = parser.parse_args(argv)
     if args.neighbour_modes is None:
-        args.neighbour_modes = [default_mode(args.dim, is_cpu=False)]
+        args.neighbour_modes = [DEFAULT_MODE]
     if args.dim == 3 and "zplanes" in args.neighbour_modes:
         parser.error("--neighbour-modes: got zplanes with --dim 3; allowed in 3D: groups, cells")
     if args.dim == 3 and args.baseline:
