@@ -2,8 +2,8 @@
 # One GPU call, issue 16's step targets, before and after on one card: the `cells` neighbour
 # mode of the older tree in .old_run/ (carried; `git archive REV warpvdw benchmarks
 # pyproject.toml | tar -x -C .old_run`) and of this one, alternated twice: 2D at 256 x 4096
-# (full set and cohesion alone, cell order every 100 steps) and 3D at 64 x 4096; then this
-# tree's 2D rows with the profile. Warp staged first (../shared/gpu/README.md).
+# (full set and cohesion alone, cell order every 100 steps) and 3D at 64 x 4096; then both
+# trees' 2D rows with the profile, the older first. Warp staged first (../shared/gpu/README.md).
 set -u
 export PYTHONPATH=/tmp/site:$PWD
 source "$(dirname "$0")/quiet.sh"
@@ -19,4 +19,7 @@ for rep in 1 2; do
     bench "$tree" --shapes 64x4096 --dim 3 --steps 20 | grep ' x '
   done
 done | tee "$OUT/cells_compare.txt"
-bench . --shapes 256x4096 --steps 30 --profile | tee "$OUT/cells_profile.txt"
+for tree in .old_run .; do
+  echo "== $tree, profiled"
+  bench "$tree" --shapes 256x4096 --steps 30 --profile
+done | tee "$OUT/cells_profile.txt"

@@ -57,7 +57,7 @@ def lucy(dim: int, scalar):
 
     @wp.func
     def kernel_w(r: scalar, h: scalar) -> scalar:
-        q = r / h
+        q = r * (one / h)   # a reciprocal of a loop-invariant h leaves the pair loop
         if q >= one:
             return zero
         s = one - q
@@ -68,7 +68,7 @@ def lucy(dim: int, scalar):
 
     @wp.func
     def kernel_f(r: scalar, h: scalar) -> scalar:
-        q = r / h
+        q = r * (one / h)
         if q >= one:
             return zero
         s = one - q
@@ -99,7 +99,7 @@ def lucy_hessian(dim: int, scalar):
     def kernel_hessian(d: vec, r: scalar, h: scalar) -> mat:
         ident = wp.identity(n=wp.static(dim), dtype=scalar)
         out = -kernel_f(r, h) * ident
-        q = r / h
+        q = r * (one / h)
         if q < one and r > zero:
             hd = h * h * h
             for _ in range(wp.static(dim)):

@@ -53,11 +53,14 @@ def periodic_functions(dim: int, scalar):
     """Warp functions of the periodic box: ``min_image(d, box)`` (each component reduced to
     [-L/2, L/2]) and ``wrap(x, box)`` (each component into [0, L))."""
     vec = wp.types.vector(dim, scalar)
+    one = scalar(1.0)
 
     @wp.func
     def min_image(d: vec, box: vec) -> vec:
+        # times the reciprocal, not over the length: inlined in a pair loop, the reciprocal
+        # is loop-invariant and leaves the loop, a division per candidate would not
         for a in range(wp.static(dim)):
-            d[a] = d[a] - box[a] * wp.round(d[a] / box[a])
+            d[a] = d[a] - box[a] * wp.round(d[a] * (one / box[a]))
         return d
 
     @wp.func
