@@ -2,8 +2,9 @@
 # for issue 16's "whole run >= 85 % of the step": its 21 samples analyse 256 density
 # fields each (~10-15 ms a replica on a CPU core), against ~0.4 s of stepping between two
 # samples on an H100. Run by benchmarks/gpu/whole_run.sh with the field analyses in the
-# runner's process and on worker processes (scene.analysis_workers=0 / auto). GPU-sized:
-# not yet measured on a GPU (no device could be had, 2026-12-17).
+# runner's process and on worker processes (scene.analysis_workers=0 / auto). Measured on an
+# H100 (2026-12-22, BENCHMARKS.md): 16.3 s whole, 6.8 s of it stepping; with --set steps=20000,
+# 90.7 s, 87 % of it stepping.
 #
 #   warpvdw run benchmarks/gpu/quench_256.yaml --out runs/quench_256 --device cuda
 #
