@@ -198,7 +198,7 @@ def test_join_tables_gives_welchs_test_of_two_reports_and_refuses_what_does_not_
     """benchmarks/coexistence/joined_shift.py --unpaired (`join_tables`): M = 0 of one report's
     coexistence table against M = 1 of another's gives Welch's test of the two tables' means
     (scipy's, from the summary statistics); a table holding the reference M too, or other
-    temperatures, gets one line naming what, exit 2."""
+    temperatures, or without a column it needs, gets one line naming what, exit 2."""
     import pandas as pd
     from conftest import load_script
 
@@ -228,8 +228,16 @@ def test_join_tables_gives_welchs_test_of_two_reports_and_refuses_what_does_not_
     capsys.readouterr()
     also_zero = report("also_zero", 0.0, 1.4530, 0.0720, 0.0002, 3)
     hotter = report("hotter", 1.0, 1.4530, 0.0720, 0.0002, 3, T=(0.9,))
+    no_errors = report("no_errors", 1.0, 1.4530, 0.0720, 0.0002, 3)
+    pd.read_csv(f"{no_errors}/coexistence.csv").drop(columns="rho_gas_err").to_csv(
+        f"{no_errors}/coexistence.csv", index=False)
+    no_M = report("no_M", 1.0, 1.4530, 0.0720, 0.0002, 3)
+    pd.read_csv(f"{no_M}/coexistence.csv").drop(columns="M").to_csv(
+        f"{no_M}/coexistence.csv", index=False)
     for args, words in (([zero, also_zero], "M = 0 is in both tables"),
-                        ([zero, hotter], "allowed: the same temperatures")):
+                        ([zero, hotter], "allowed: the same temperatures"),
+                        ([zero, no_errors], "other table: no rho_gas_err"),
+                        ([no_M, one], "coexistence.csv: no column M")):
         assert script.main(["--unpaired", *args]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and words in err

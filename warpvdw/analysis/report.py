@@ -207,7 +207,12 @@ def read_tables(report_dir) -> _Products:
     import pandas as pd
 
     def grid(name):
-        df = pd.read_csv(os.path.join(report_dir, name))
+        path = os.path.join(report_dir, name)
+        df = pd.read_csv(path)
+        missing = [c for c in ("temperature", "M") if c not in df]
+        if missing:
+            raise ValueError(f"{path}: no column {', '.join(missing)}; allowed: a table that "
+                             "`warpvdw analyze` wrote, over temperature and M")
         return xr.Dataset.from_dataframe(df.set_index(["temperature", "M"]))
 
     table = grid("coexistence.csv")

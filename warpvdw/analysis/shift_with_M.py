@@ -252,11 +252,16 @@ def join_tables(reference: xr.Dataset, other: xr.Dataset) -> xr.Dataset:
         A dataset over (temperature, M) of the densities, their ``_err`` and the counts of
         replicas whose phase is a result (`PHASES`), the reference M first.
     Raises:
-        ValueError: one line naming what does not join (the reference M also in ``other``,
-            other temperatures).
+        ValueError: one line naming what does not join (a column missing, the reference M
+            also in ``other``, other temperatures).
     """
-    M_ref = _refuse_overlap_or_other_temperatures(reference, other, "tables")
     names = [v for name, count, _ in PHASES for v in (name, name + "_err", count)]
+    for which, table in (("reference", reference), ("other", other)):
+        missing = [name for name in names if name not in table]
+        if missing:
+            raise ValueError(f"{which} table: no {', '.join(missing)}; allowed: a coexistence "
+                             f"table of `warpvdw analyze` (columns {', '.join(names)})")
+    M_ref = _refuse_overlap_or_other_temperatures(reference, other, "tables")
     return xr.concat([reference.sel(M=[M_ref])[names], other[names]], "M", join="exact")
 
 
