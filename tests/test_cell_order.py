@@ -18,8 +18,9 @@ R, N = 3, N_SIDE ** 2
 
 def _batch(cell_order_every, physics=None, effects=None, seed=5, integrator="verlet",
            mode="zplanes"):
-    """``mode``: the neighbour mode, by default the GPU's HashGrid (whose storage sort is a
-    `CellOrder`; the cell list sorts by its own order, tested where ``mode="cells"``)."""
+    """``mode``: the neighbour mode, by default Warp's HashGrid in 2D (whose storage sort is a
+    `CellOrder`; the cell list, the default mode, sorts by its own order, tested where
+    ``mode="cells"``)."""
     rng = np.random.default_rng(seed)
     # a jittered lattice in random order: a particle's neighbours are scattered in memory, and
     # the lattice's edge rows meet across every periodic boundary
@@ -258,3 +259,15 @@ def test_in_original_order_is_the_host_scatter_of_every_array_kind():
         got = in_original_order(a, wp.array(pid, dtype=wp.int32, device="cpu")).numpy()
         np.testing.assert_array_equal(got, want.astype(got.dtype))
         assert not np.array_equal(got, values.astype(got.dtype))   # it did reorder
+
+
+def test_in_original_order_refuses_an_array_that_is_not_one_entry_a_particle():
+    """An effect's one-element placeholder array would be scattered out of bounds."""
+    import warp as wp
+
+    from warpvdw.engine.cell_order import in_original_order
+
+    pid = wp.array(np.arange(64, dtype=np.int32), dtype=wp.int32, device="cpu")
+    for n in (1, 65):
+        with pytest.raises(ValueError, match=f"got {n} entries for 64 particles"):
+            in_original_order(wp.zeros(n, dtype=wp.float32, device="cpu"), pid)

@@ -186,3 +186,41 @@ def test_wall_time_is_charged_to_the_phase_that_spent_it(tmp_path, monkeypatch):
     assert resumed.attrs["seconds_equilibration"] > 0           # from the first segment
     # the first save (recorded in the second checkpoint) and the resumed run's one save
     assert resumed.attrs["seconds_checkpoints"] >= 0.2 * 2
+
+
+def test_a_resume_without_a_device_runs_on_the_device_it_was_saved_on(tmp_path, monkeypatch):
+    """device=None resumes on the checkpoint's own device where it exists here, whatever the
+    default device would be (here made "cuda:7"), as `load_checkpoint` would; without a
+    checkpoint, or with an unreadable one, the default; a given device is kept."""
+    stem = tmp_path / "slab"
+    restore = die_after_checkpoint(monkeypatch, Killed, at=1)
+    with pytest.raises(Killed):
+        run_scene("slab", PARAMS, n_replicas=1, device="cpu", checkpoint=stem, checkpoint_every=2)
+    restore()
+    real = runner.resolve_device
+    monkeypatch.setattr(runner, "resolve_device", lambda d=None: "cuda:7" if d is None else real(d))
+    ckpt = runner.RunCheckpoint(stem)
+    assert ckpt.exists()
+    assert runner._run_device(ckpt, None) == "cpu"
+    assert runner._run_device(ckpt, "cpu") == "cpu"
+    assert runner._run_device(runner.RunCheckpoint(tmp_path / "none"), None) == "cuda:7"
+    ckpt.batch_path.write_bytes(b"not a checkpoint")
+    assert runner._run_device(ckpt, None) == "cuda:7"
+
+
+def test_the_field_analyses_start_before_the_batch_is_built(monkeypatch):
+    """run_scene enters its `FieldAnalyses` (which starts the workers) before the batch is
+    built, so that the workers' start overlaps the build and the equilibration."""
+    order = []
+
+    class Recording(runner.FieldAnalyses):
+        def __enter__(self):
+            order.append("analyses")
+            return super().__enter__()
+
+    fresh = runner._fresh_start
+    monkeypatch.setattr(runner, "FieldAnalyses", Recording)
+    monkeypatch.setattr(runner, "_fresh_start",
+                        lambda *a, **k: (order.append("batch"), fresh(*a, **k))[1])
+    run_scene("slab", PARAMS, n_replicas=1, device="cpu")
+    assert order == ["analyses", "batch"]

@@ -1,8 +1,9 @@
 """Would cells of width H/2 pay? A measurement before any engine change (issue 16).
 
-The engine's 2D neighbour search is Warp's HashGrid in "zplanes" mode with cells one support H
-wide: a query visits 3 x 3 cells, 9 H^2 of area for pi H^2 of neighbours. Warp's query box is
-the same radius along every axis, so with cells H/2 wide it would also visit 5 z-cells of which
+The engine's 2D neighbour search was then Warp's HashGrid in "zplanes" mode with cells one
+support H wide (since 2026-12-22 the default is the cell list measured here): a query visits
+3 x 3 cells, 9 H^2 of area for pi H^2 of neighbours. Warp's query box is the same radius along
+every axis, so with cells H/2 wide it would also visit 5 z-cells of which
 one holds the replica's plane (125 cells for 25): H/2 cells need a cell list of our own. This
 script times a density-like pass (rho within h, rhobar within H, the Lucy kernel) on the bench
 state (`warpvdw.studies.bench.build_batch`, cohesion set) over

@@ -39,7 +39,11 @@ def _scatter(src: wp.array(dtype=Any), particle_id: wp.array(dtype=wp.int32),
 def in_original_order(a: wp.array, particle_id: wp.array) -> wp.array:
     """A new device array holding ``a`` ((R N,) in the storage order) in the particles'
     original order: ``out[particle_id[i]] = a[i]``, so that a host copy needs no reordering
-    (a random scatter on the host costs ~60 ms for 2^20 positions; on a GPU this is ~0.02 ms)."""
+    (a random scatter on the host costs ~60 ms for 2^20 positions; on a GPU this is ~0.02 ms).
+    ValueError when ``a`` is not one entry a particle (an effect's one-element placeholder)."""
+    if a.shape[0] != particle_id.shape[0]:
+        raise ValueError(f"in_original_order: got {a.shape[0]} entries for "
+                         f"{particle_id.shape[0]} particles; allowed: one a particle")
     out = wp.empty_like(a)
     wp.launch(_scatter, a.shape[0], inputs=[a, particle_id, out], device=a.device)
     return out

@@ -99,6 +99,21 @@ def read_metadata(path) -> dict:
         return json.loads(str(data["meta"]))
 
 
+def _device_here(saved: str) -> str:
+    """The saved device when it exists here, else the default device."""
+    try:
+        return resolve_device(saved)
+    except ValueError:
+        return resolve_device(None)
+
+
+def saved_device(path) -> str:
+    """The device `load_checkpoint` rebuilds the batch of ``path`` on when given none: the
+    saved one when it exists here, else the default device."""
+    with np.load(path, allow_pickle=False) as data:
+        return _device_here(json.loads(str(data["meta"]))["device"])
+
+
 def load_checkpoint(path, device: str | None = None):
     """Rebuild the `Batch` saved in ``path``.
 
@@ -123,10 +138,7 @@ def load_checkpoint(path, device: str | None = None):
         Ms = np.array(data["host_gradient_coefficient"], dtype=np.float64)
 
     if device is None:
-        try:
-            device = resolve_device(meta["device"])
-        except ValueError:
-            device = resolve_device(None)
+        device = _device_here(meta["device"])
     R, N, d = meta["shape"]
     physics = Physics(**meta["physics"])
     effects = Effects(**meta["effects"])

@@ -30,7 +30,7 @@ import warp as wp
 import xarray as xr
 
 from warpvdw.engine.batch import Batch
-from warpvdw.engine.checkpoint import load_checkpoint, save_checkpoint
+from warpvdw.engine.checkpoint import load_checkpoint, save_checkpoint, saved_device
 from warpvdw.engine.device import resolve_device
 from warpvdw.engine.timestep import apply_time_step
 from warpvdw.io import atomic_path
@@ -176,7 +176,7 @@ def run_scene(scene: str, params: SceneParameters, temperatures=None, gradient_c
     ckpt = RunCheckpoint(checkpoint) if checkpoint is not None else None
     bar = _progress(progress, params.equilibration_steps + params.steps, f"{scene} x{block.size}")
     tick = (lambda b: bar.update(1)) if bar is not None else None
-    device = resolve_device(device)
+    device = _run_device(ckpt, device)
     field_observers = [obs for obs in observers if is_field_observer(obs)]
     # the analyses' workers start first, so that they are ready by the first sample
     with FieldAnalyses(field_observers, analysis_workers(params.analysis_workers, device)) \
@@ -275,6 +275,18 @@ class _Block:
     @property
     def n_samples(self) -> int:
         return self.params.steps // self.params.sample_every + 1
+
+
+def _run_device(ckpt, device):
+    """The device the run steps on: ``device`` resolved, or, for None with a checkpoint to
+    resume, the one it was saved on when that exists here (as `load_checkpoint` chooses; an
+    unreadable checkpoint leaves the default, and `_resume` sets it aside)."""
+    if device is None and ckpt is not None and ckpt.exists():
+        try:
+            return saved_device(ckpt.batch_path)
+        except Exception:  # damaged: set aside by _resume, the run starts afresh
+            pass
+    return resolve_device(device)
 
 
 def _resume(ckpt, device, observers):
