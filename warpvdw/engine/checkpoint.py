@@ -110,8 +110,7 @@ def _device_here(saved: str) -> str:
 def saved_device(path) -> str:
     """The device `load_checkpoint` rebuilds the batch of ``path`` on when given none: the
     saved one when it exists here, else the default device."""
-    with np.load(path, allow_pickle=False) as data:
-        return _device_here(json.loads(str(data["meta"]))["device"])
+    return _device_here(read_metadata(path)["device"])
 
 
 def load_checkpoint(path, device: str | None = None):
